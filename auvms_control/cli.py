@@ -1,0 +1,56 @@
+"""The human command line: `auvms <subcommand> ...`.
+
+Each subcommand lives in its own module with `add_arguments(parser)` and `run(args) -> int`; this file only
+dispatches, so `auvms --help` stays fast (modules are imported when their subcommand runs).
+"""
+import argparse
+import importlib
+import sys
+
+# subcommand -> (module, one-line help)
+SUBCOMMANDS = {
+    'demo': ('auvms_control.demo', 'run the paper scenario as real ROS nodes in lockstep, record, report'),
+    'evaluate': ('auvms_control.evaluate', 'closed-loop evaluation of every controller variant without ROS'),
+    'report': ('auvms_control.report', 'figures (paper Figs. 4-8) and a metrics table from a bag'),
+    'replay': ('auvms_sim.replay_node', 'play a bag back onto its topics with /clock'),
+    'bench': ('auvms_control.bench', 'speed figures: core and ROS real-time factors, latency, recorder'),
+}
+
+
+class UserError(Exception):
+    """A mistake of the user's (bad file, bad value): printed as one line, exit code 2, no traceback."""
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(prog='auvms', description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest='command', metavar='COMMAND')
+    modules = {}
+    argv = sys.argv[1:] if argv is None else list(argv)
+    wanted = argv[0] if argv and not argv[0].startswith('-') else None
+    for name, (modname, helptext) in SUBCOMMANDS.items():
+        p = sub.add_parser(name, help=helptext, description=helptext)
+        if name == wanted:
+            try:
+                modules[name] = importlib.import_module(modname)
+            except ModuleNotFoundError as exc:
+                if exc.name != modname:
+                    raise
+                print(f'auvms {name}: not built yet ({modname} does not exist)', file=sys.stderr)
+                return 2
+            modules[name].add_arguments(p)
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help()
+        return 2
+    try:
+        return int(modules[args.command].run(args) or 0)
+    except UserError as exc:
+        print(f'auvms {args.command}: error: {exc}', file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f'auvms {args.command}: interrupted', file=sys.stderr)
+        return 130
+
+
+if __name__ == '__main__':
+    sys.exit(main())
