@@ -6,7 +6,7 @@ STAMP  := $(VENV)/.installed
 # DDS stays on this host unless the user says otherwise.
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 
-DEPS := "ros-jazzy-rclpy[fastrtps]" ros-jazzy-common-interfaces pin numpy pyyaml mcap mcap-ros2-support \
+DEPS := setuptools wheel "ros-jazzy-rclpy[fastrtps]" ros-jazzy-common-interfaces pin numpy pyyaml mcap mcap-ros2-support \
         matplotlib numba
 TEST_DEPS := pytest pytest-timeout hypothesis rosbags colcon-core colcon-ros colcon-python-setup-py
 

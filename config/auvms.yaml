@@ -1,0 +1,53 @@
+# The paper's uncertain-condition scenario (Londhe et al. 2015, Sec. IV): the default of every tool.
+# A ROS 2 parameter file: every node takes it with `--ros-args --params-file config/auvms.yaml` and declares the
+# keys it uses; the offline tools (auvms evaluate, tests) read the same file. Write floats with a decimal point
+# (ROS 2 types parameters by their YAML literal).
+/**:
+  ros__parameters:
+    model:                      # the true AUVMS (the simulator's plant)
+      vehicle:
+        mass: 125.0             # kg
+        length: 0.8             # m
+        width: 0.25             # m
+        height: 0.25            # m (box yaw inertia)
+        added_mass: [6.0, 50.0, 2.7]          # -X_udot kg, -Y_vdot kg, -N_rdot kg m^2
+        linear_damping: [10.0, 20.0, 5.0]     # N s/m, N s/m, N m s
+        quadratic_damping: [30.0, 45.0, 10.0] # N s^2/m^2, N s^2/m^2, N m s^2
+      arm:
+        base: [0.4, 0.0]        # arm base on the bow, body frame, m
+        link_masses: [5.0, 3.0] # kg
+        link_lengths: [0.3, 0.2]
+        link_radii: [0.04, 0.03]
+        drag_coefficient: 1.1
+        coulomb_friction: [0.5, 0.3]   # N m
+        viscous_friction: [0.8, 0.5]   # N m s/rad
+        friction_smoothing: 0.01       # rad/s
+      environment:
+        fluid_density: 1025.0
+        current: [0.2, 0.1]            # m/s, world frame
+        disturbance: [10.0, 5.0, 0.5, 0.2, 0.1]  # N, N, N m, N m, N m (surge, sway, yaw, joint 1, joint 2)
+        hydrodynamics: true
+        added_mass: true
+        damping: true
+        friction: true
+    thrusters:                  # T1, T2 surge (port/starboard), T3, T4 sway (fore/aft)
+      x: [0.0, 0.0, 0.3, -0.3]
+      y: [0.1, -0.1, 0.0, 0.0]
+      angle: [0.0, 0.0, 1.5707963267948966, 1.5707963267948966]
+      max_force: 60.0           # N
+      time_constant: 0.1        # s
+    motors:
+      max_torque: 20.0          # N m
+      time_constant: 0.02       # s
+    sensors:
+      pose_noise: [0.0005, 0.0005, 0.0005]        # m, m, rad
+      velocity_noise: [0.002, 0.002, 0.002]       # m/s, m/s, rad/s (body)
+      joint_position_noise: 0.0005                # rad
+      joint_velocity_noise: 0.002                 # rad/s
+      time_constant: 0.005                        # s
+    initial:
+      q: [0.0, 0.0, 0.0, 0.6, -1.2]
+      qdot: [0.0, 0.0, 0.0, 0.0, 0.0]
+    simulation:
+      dt: 0.001                 # s (1 kHz)
+      seed: 1
