@@ -56,16 +56,23 @@ def entry_point_argv(target, *args, prog=None, python=None):
     return [python, '-c', code, *map(str, args)]
 
 
+def _load_prctl():
+    try:
+        import ctypes
+        return ctypes.CDLL(None, use_errno=True).prctl
+    except (OSError, AttributeError):
+        return None  # not Linux: cleanup then relies on stop()
+
+
+# Resolved here, not in the child: after fork() only this call runs (no import, no lock taken).
+_PRCTL = _load_prctl()
+_PR_SET_PDEATHSIG = 1
+
+
 def _die_with_parent():
     """In the child before exec: get SIGTERM when the parent dies, so a crashed test run or launcher leaves
     no node behind on the DDS domain. (Linux; the signal follows the parent *thread* that started us.)"""
-    try:
-        import ctypes
-        libc = ctypes.CDLL(None, use_errno=True)
-        PR_SET_PDEATHSIG = 1
-        libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
-    except (OSError, AttributeError):
-        pass  # not Linux: cleanup then relies on stop()
+    _PRCTL(_PR_SET_PDEATHSIG, int(signal.SIGTERM))
 
 
 class NodeProcess:
@@ -89,7 +96,8 @@ class NodeProcess:
         try:
             self.popen = subprocess.Popen(
                 self.argv, env=env, cwd=cwd, stdin=stdin, stdout=out, stderr=err,
-                start_new_session=True, preexec_fn=_die_with_parent if die_with_parent else None)
+                start_new_session=True,
+                preexec_fn=_die_with_parent if die_with_parent and _PRCTL else None)
         except BaseException:
             self._close()
             raise
@@ -176,11 +184,13 @@ class NodeProcess:
         return f'<NodeProcess {self.name} pid={self.pid} {state}>'
 
 
-def start_node(target, *args, env=None, domain_id=None, **kwargs):
-    """Start `target` (an entry point 'pkg.module:main', a module name, or an argv list) as a NodeProcess
-    with `ros_environment(env, domain_id)`; further keyword arguments go to NodeProcess."""
-    argv = list(target) + list(map(str, args)) if isinstance(target, (list, tuple)) \
-        else entry_point_argv(target, *args)
+def start_node(target, *args, env=None, domain_id=None, prog=None, **kwargs):
+    """Start `target` (an entry point 'pkg.module:main', a module name, or an argv list) with `args` as a
+    NodeProcess in `ros_environment(env, domain_id)`; further keyword arguments go to NodeProcess."""
+    if isinstance(target, (list, tuple)):
+        argv = [*target, *args]
+    else:
+        argv = entry_point_argv(target, *args, prog=prog)
     return NodeProcess(argv, env=ros_environment(env, domain_id), **kwargs)
 
 

@@ -1,0 +1,109 @@
+"""Session fixtures that keep every test's DDS traffic on this host and on a domain of its own.
+
+At configure time (before any test module imports rclpy) this process gets
+ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and a ROS_DOMAIN_ID that no other test run on this machine holds:
+each run takes an exclusive lock file per domain id, so concurrent runs (other engineers, CI) never share
+a domain. AUVMS_TEST_DOMAIN_ID forces an id.
+
+Fixtures:
+  ros_domain_id  the id of this run (int)
+  ros_env        a fresh environment dict for child processes (ros_environment with that id)
+  spawn          factory: spawn(argv, name=..., env=..., cwd=...) -> NodeProcess, stdout/stderr in files under
+                 the test's tmp_path; every process is stopped at teardown (SIGINT, SIGTERM, SIGKILL) and a
+                 failing test's report shows each process's stderr (and stdout).
+"""
+import fcntl
+import os
+import tempfile
+
+import pytest
+
+from auvms_control.rosenv import DISCOVERY_RANGE_VAR, DOMAIN_ID_VAR, NodeProcess, ros_environment
+
+DOMAIN_POOL = range(1, 102)  # 0 is everybody's default domain: never used by tests
+_domain_lock = None  # open lock file, held for the whole run (released by the OS when we exit)
+_DOMAIN_KEY = pytest.StashKey[int]()
+_PROCS_KEY = pytest.StashKey[list]()
+
+
+def _pick_domain_id():
+    global _domain_lock
+    forced = os.environ.get('AUVMS_TEST_DOMAIN_ID')
+    if forced:
+        return int(forced)
+    pool = list(DOMAIN_POOL)
+    start = os.getpid() % len(pool)  # different runs start their search at different ids
+    lock_dir = tempfile.gettempdir()
+    for domain_id in pool[start:] + pool[:start]:
+        f = open(os.path.join(lock_dir, f'auvms-test-ros-domain-{domain_id}.lock'), 'a')
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            f.close()
+            continue
+        _domain_lock = f
+        return domain_id
+    raise pytest.UsageError(f'every ROS_DOMAIN_ID in {DOMAIN_POOL} is locked by another test run')
+
+
+def pytest_configure(config):
+    domain_id = _pick_domain_id()
+    env = ros_environment(domain_id=domain_id)
+    for var in (DISCOVERY_RANGE_VAR, DOMAIN_ID_VAR):  # for rclpy in this process too
+        os.environ[var] = env[var]
+    config.stash[_DOMAIN_KEY] = domain_id
+
+
+def pytest_report_header(config):
+    return (f'{DOMAIN_ID_VAR}={config.stash[_DOMAIN_KEY]} '
+            f'{DISCOVERY_RANGE_VAR}={os.environ[DISCOVERY_RANGE_VAR]}')
+
+
+def pytest_sessionfinish(session, exitstatus):
+    if session.testscollected == 0:
+        # pytest already exits 5 here; say why in words, so a CI log cannot read as a pass.
+        print('\nERROR: no test ran: none collected, or all deselected by -k/-m (pytest exits 5)')
+
+
+@pytest.fixture(scope='session')
+def ros_domain_id(pytestconfig):
+    return pytestconfig.stash[_DOMAIN_KEY]
+
+
+@pytest.fixture
+def ros_env(ros_domain_id):
+    return ros_environment(domain_id=ros_domain_id)
+
+
+@pytest.fixture
+def spawn(request, ros_env, tmp_path):
+    procs = []
+    request.node.stash[_PROCS_KEY] = procs
+
+    def _spawn(argv, *, name=None, env=None, cwd=None):
+        name = name or f'proc{len(procs)}'
+        log = tmp_path / 'proc-logs'
+        log.mkdir(exist_ok=True)
+        proc = NodeProcess(argv, env=ros_env if env is None else env, cwd=cwd, name=name,
+                           stdout=log / f'{name}.out', stderr=log / f'{name}.err')
+        procs.append(proc)
+        return proc
+
+    yield _spawn
+    for proc in reversed(procs):
+        proc.stop()
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    outcome = yield
+    report = outcome.get_result()
+    procs = item.stash.get(_PROCS_KEY, None)
+    if not procs or not report.failed:
+        return
+    for proc in procs:
+        out, err = proc.output()
+        state = 'running' if proc.running() else f'exit code {proc.returncode}'
+        report.sections.append((f'process {proc.name} ({state}) stderr', err or '(empty)'))
+        if out:
+            report.sections.append((f'process {proc.name} stdout', out))

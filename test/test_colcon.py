@@ -1,0 +1,134 @@
+"""`colcon build` of the package into a temporary workspace, then what `ros2 run auvms <exe>` needs from the
+install: the ament index entry, share/auvms/{package.xml,config}, and lib/auvms/<exe> that starts.
+
+Built twice, as a plain install and with --symlink-install (what developers use in a workspace). The
+executables run the way `ros2 run` does after `. install/setup.sh`: the sourced environment (AMENT_PREFIX_PATH,
+PYTHONPATH from colcon's hooks), the package prefix found through the ament index, then lib/auvms/<exe>.
+The node list is read from setup.py's NODES, so nodes are covered as they are added.
+"""
+import ast
+import json
+import os
+import shutil
+import subprocess
+import sys
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import pytest
+
+from auvms_control.rosenv import entry_point_argv
+
+for _mod in ('colcon_core', 'colcon_ros', 'colcon_python_setup_py'):
+    pytest.importorskip(_mod, reason=f'{_mod} is not installed (make venv installs colcon from PyPI)')
+
+REPO = Path(__file__).resolve().parent.parent
+PACKAGE = 'auvms'
+CLI = 'auvms'  # the human CLI, installed beside the nodes
+
+
+def _setup_py_nodes():
+    """NODES from setup.py, read without running setup()."""
+    tree = ast.parse((REPO / 'setup.py').read_text())
+    for node in tree.body:
+        if isinstance(node, ast.Assign) and any(getattr(t, 'id', None) == 'NODES' for t in node.targets):
+            return dict(ast.literal_eval(node.value))
+    raise AssertionError('setup.py defines no NODES dict')
+
+
+NODES = _setup_py_nodes()
+EXECUTABLES = [*NODES, CLI]
+# The working tree as it is (new, uncommitted modules included), without what is not source.
+IGNORE = shutil.ignore_patterns('.git', '.venv', 'build', 'install', 'log', 'bags', 'out', '__pycache__',
+                                '*.egg-info', '.pytest_cache', '.hypothesis', '*.mcap')
+
+
+def _run(argv, env, cwd, timeout):
+    return subprocess.run([str(a) for a in argv], env=env, cwd=cwd, stdin=subprocess.DEVNULL,
+                          capture_output=True, text=True, timeout=timeout)
+
+
+@pytest.fixture(scope='module', params=['install', 'symlink-install'])
+def workspace(request, tmp_path_factory):
+    """A built workspace: {'root', 'install', 'env' (sourced install/setup.sh), 'prefix'}."""
+    mode = request.param
+    root = tmp_path_factory.mktemp(f'colcon-{mode}')
+    shutil.copytree(REPO, root / 'src' / PACKAGE, ignore=IGNORE, symlinks=True)
+    env = dict(os.environ)
+    env['COLCON_HOME'] = str(root / 'colcon-home')  # no user defaults.yaml / mixins
+    argv = [*entry_point_argv('colcon_core.command:main', prog='colcon'),
+            '--log-base', root / 'log', 'build', '--base-paths', root / 'src',
+            '--build-base', root / 'build', '--install-base', root / 'install',
+            '--event-handlers', 'console_direct-']
+    if mode == 'symlink-install':
+        argv.append('--symlink-install')
+    build = _run(argv, env, root, timeout=600)
+    if build.returncode != 0:
+        pytest.fail(f'colcon build ({mode}) failed ({build.returncode}):\n{build.stdout[-4000:]}\n'
+                    f'{build.stderr[-4000:]}', pytrace=False)
+    install = root / 'install'
+    # `. install/setup.sh`, as a user would (colcon-bash, which makes setup.bash, is not in the venv).
+    dump = "import json, os; print(json.dumps(dict(os.environ)))"
+    sourced = _run(['sh', '-c', '. "$0/setup.sh" && exec "$1" -c "$2"', install, sys.executable, dump],
+                   env, root, timeout=120)
+    assert sourced.returncode == 0, sourced.stderr
+    ws_env = json.loads(sourced.stdout)
+    # ros2 run's lookup: ament_index_python.get_package_prefix, then lib/<package>/<exe>.
+    lookup = _run([sys.executable, '-c', 'from ament_index_python.packages import get_package_prefix; '
+                   f'print(get_package_prefix({PACKAGE!r}))'], ws_env, root, timeout=120)
+    assert lookup.returncode == 0, lookup.stderr
+    return {'mode': mode, 'root': root, 'install': install, 'env': ws_env,
+            'prefix': Path(lookup.stdout.strip())}
+
+
+def test_ament_index_lists_the_package(workspace):
+    assert workspace['prefix'] == workspace['install'] / PACKAGE
+    assert (workspace['prefix'] / 'share/ament_index/resource_index/packages' / PACKAGE).is_file()
+    assert str(workspace['prefix']) in workspace['env']['AMENT_PREFIX_PATH'].split(os.pathsep)
+
+
+def test_package_xml_installed(workspace):
+    root = ET.parse(workspace['prefix'] / 'share' / PACKAGE / 'package.xml').getroot()
+    assert root.get('format') == '3'
+    assert root.findtext('name') == PACKAGE
+    assert root.findtext('export/build_type') == 'ament_python'
+
+
+def test_config_files_installed(workspace):
+    sources = sorted((REPO / 'config').glob('*.yaml'))
+    assert sources, 'config/ has no *.yaml yet'
+    installed = workspace['prefix'] / 'share' / PACKAGE / 'config'
+    for src in sources:
+        assert (installed / src.name).read_bytes() == src.read_bytes(), src.name
+
+
+def test_python_packages_come_from_the_workspace(workspace):
+    """The sourced environment imports the built copy, not the repository's editable install: otherwise the
+    tests below would pass on files the install lacks."""
+    probe = _run([sys.executable, '-c', 'import json, auvms_sim, auvms_control; '
+                  'print(json.dumps([auvms_sim.__file__, auvms_control.__file__]))'],
+                 workspace['env'], workspace['root'], timeout=120)
+    assert probe.returncode == 0, probe.stderr
+    for path in json.loads(probe.stdout):
+        path = Path(path).resolve()
+        # install: a copy in site-packages; symlink-install: files linked from the build base
+        assert path.is_relative_to(workspace['root'].resolve()), path
+        assert not path.is_relative_to(REPO), path
+
+
+def test_lib_holds_exactly_the_executables(workspace):
+    lib = workspace['prefix'] / 'lib' / PACKAGE
+    assert sorted(p.name for p in lib.iterdir()) == sorted(EXECUTABLES)
+
+
+@pytest.mark.parametrize('exe', EXECUTABLES)
+def test_executable_starts_with_help(workspace, exe, tmp_path):
+    path = workspace['prefix'] / 'lib' / PACKAGE / exe
+    assert path.is_file(), f'{path} missing'
+    assert os.access(path, os.X_OK), f'{path} is not executable'
+    # cwd outside the repository and the workspace source: imports must resolve through the install.
+    run = _run([path, '--help'], workspace['env'], tmp_path, timeout=120)
+    output = run.stdout + run.stderr
+    assert run.returncode == 0, f'`{exe} --help` exited {run.returncode}:\n{output[-3000:]}'
+    assert 'usage' in run.stdout.lower(), f'`{exe} --help` printed no usage:\n{output[-3000:]}'
+    assert 'Traceback' not in output, output[-3000:]
