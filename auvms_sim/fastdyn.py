@@ -1,0 +1,348 @@
+"""Compiled kernel of the AUVMS equation of motion (numba), for the 1 kHz hot loop.
+
+Why it leaves Python: one RK4 step needs four evaluations of M(q) and n(q, q_dot); through Pinocchio and NumPy
+that costs ~0.6 ms of interpreter overhead per step (the closed loop would run near real time), while the
+planar chain has a closed form that numba compiles to a few microseconds. ``auvms_sim.model.AUVMSModel`` (built on
+Pinocchio's CRBA/RNEA) stays the reference: test_fastdyn checks this kernel against it term by term.
+
+The closed form, for the planar chain vehicle - link 1 - link 2 (Jacobians of the centres of mass c_i):
+    M_RB = m_v J_p^T J_p + I_v e_psi e_psi^T + sum_i (m_i J_ci^T J_ci + I_i e_i e_i^T)
+    C_RB q_dot = sum_i m_i J_ci^T (J_ci_dot q_dot)       (the angular Jacobians e_i are constant in the plane)
+The hydrodynamic terms are those of model.py, written out per scalar.
+
+All parameters travel in one float64 vector (see ``pack``) so the kernels stay plain numba functions.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+try:
+    import numba
+    njit = numba.njit(cache=True, fastmath=False, nogil=True)
+    HAVE_NUMBA = True
+except ImportError:  # the kernel still runs (slowly) as plain Python
+    def njit(f):
+        return f
+    HAVE_NUMBA = False
+
+from .model import AUVMSModel, _GL_S, _GL_W
+
+# Layout of the packed parameter vector.
+(P_MV, P_IV, P_BX, P_BY, P_M1, P_M2, P_L1, P_L2, P_I1, P_I2,
+ P_MA11, P_MA22, P_MA33, P_DL0, P_DL1, P_DL2, P_DQ0, P_DQ1, P_DQ2,
+ P_LMA1, P_LMA2, P_LKD1, P_LKD2, P_FC1, P_FC2, P_FV1, P_FV2, P_EPS,
+ P_VCX, P_VCY, P_D0, P_D1, P_D2, P_D3, P_D4, P_ADDED, P_DAMP, P_FRIC) = range(38)
+NP = 38
+NGL = len(_GL_S)
+GL_S = np.ascontiguousarray(_GL_S)
+GL_W = np.ascontiguousarray(_GL_W)
+
+
+def pack(model: AUVMSModel) -> np.ndarray:
+    """The model's parameters as the kernel's float vector."""
+    p = model.params
+    v, a = p.vehicle, p.arm
+    P = np.zeros(NP)
+    P[P_MV] = v.mass
+    P[P_IV] = v.yaw_inertia
+    P[P_BX], P[P_BY] = model.base
+    P[P_M1], P[P_M2] = a.link_masses
+    P[P_L1], P[P_L2] = a.link_lengths
+    for i, k in enumerate((P_I1, P_I2)):
+        m, L, r = a.link_masses[i], a.link_lengths[i], a.link_radii[i]
+        P[k] = m * (3 * r**2 + L**2) / 12.0
+    P[P_MA11:P_MA33 + 1] = np.diag(model.M_A)
+    P[P_DL0:P_DL2 + 1] = model.D_l
+    P[P_DQ0:P_DQ2 + 1] = model.D_q
+    P[P_LMA1], P[P_LMA2] = model.link_ma
+    P[P_LKD1], P[P_LKD2] = model.link_kd
+    P[P_FC1], P[P_FC2] = model.coulomb
+    P[P_FV1], P[P_FV2] = model.viscous
+    P[P_EPS] = model.eps
+    P[P_VCX], P[P_VCY] = model.current
+    P[P_D0:P_D4 + 1] = model.disturbance
+    P[P_ADDED] = float(model.use_added_mass)
+    P[P_DAMP] = float(model.use_damping)
+    P[P_FRIC] = float(model.use_friction)
+    return P
+
+
+@njit
+def mass_and_bias(q, qd, P, M, n):
+    """Fill M (5x5) with M(q) and n (5) with n(q, q_dot) (everything but M q_ddot in eq. 1)."""
+    psi, t1, t2 = q[2], q[3], q[4]
+    bx, by = P[P_BX], P[P_BY]
+    L1, L2 = P[P_L1], P[P_L2]
+    m1, m2 = P[P_M1], P[P_M2]
+    c, s = np.cos(psi), np.sin(psi)
+    p1 = psi + t1
+    p2 = p1 + t2
+    c1, s1, c2, s2 = np.cos(p1), np.sin(p1), np.cos(p2), np.sin(p2)
+    rbx, rby = c * bx - s * by, s * bx + c * by          # R b (arm base offset in the world)
+    w0, w1, w2 = qd[2], qd[2] + qd[3], qd[2] + qd[3] + qd[4]  # angular rates of vehicle, link 1, link 2
+
+    for i in range(5):
+        n[i] = 0.0
+        for j in range(5):
+            M[i, j] = 0.0
+    # --- rigid body ---------------------------------------------------------------------------------------
+    # J_c = [[1, 0, jx_psi, jx_1, jx_2], [0, 1, jy_psi, jy_1, jy_2]]; S v = (-v_y, v_x).
+    # link 1 CoM: c1 = p + R b + L1/2 u1
+    h1 = 0.5 * L1
+    J1 = np.empty((2, 5))
+    J1[0, 0], J1[0, 1], J1[1, 0], J1[1, 1] = 1.0, 0.0, 0.0, 1.0
+    J1[0, 2] = -rby - h1 * s1
+    J1[1, 2] = rbx + h1 * c1
+    J1[0, 3] = -h1 * s1
+    J1[1, 3] = h1 * c1
+    J1[0, 4] = 0.0
+    J1[1, 4] = 0.0
+    a1x = -w0 * w0 * rbx - h1 * w1 * w1 * c1            # J_c1_dot q_dot
+    a1y = -w0 * w0 * rby - h1 * w1 * w1 * s1
+    h2 = 0.5 * L2
+    J2 = np.empty((2, 5))
+    J2[0, 0], J2[0, 1], J2[1, 0], J2[1, 1] = 1.0, 0.0, 0.0, 1.0
+    J2[0, 2] = -rby - L1 * s1 - h2 * s2
+    J2[1, 2] = rbx + L1 * c1 + h2 * c2
+    J2[0, 3] = -L1 * s1 - h2 * s2
+    J2[1, 3] = L1 * c1 + h2 * c2
+    J2[0, 4] = -h2 * s2
+    J2[1, 4] = h2 * c2
+    a2x = -w0 * w0 * rbx - L1 * w1 * w1 * c1 - h2 * w2 * w2 * c2
+    a2y = -w0 * w0 * rby - L1 * w1 * w1 * s1 - h2 * w2 * w2 * s2
+    M[0, 0] += P[P_MV]
+    M[1, 1] += P[P_MV]
+    M[2, 2] += P[P_IV]
+    for i in range(5):
+        n[i] += m1 * (J1[0, i] * a1x + J1[1, i] * a1y) + m2 * (J2[0, i] * a2x + J2[1, i] * a2y)
+        for j in range(5):
+            M[i, j] += m1 * (J1[0, i] * J1[0, j] + J1[1, i] * J1[1, j]) \
+                + m2 * (J2[0, i] * J2[0, j] + J2[1, i] * J2[1, j])
+    # link rotational inertia: e_1 = [0,0,1,1,0], e_2 = [0,0,1,1,1]
+    for i in range(2, 5):
+        for j in range(2, 5):
+            if i <= 3 and j <= 3:
+                M[i, j] += P[P_I1]
+            M[i, j] += P[P_I2]
+
+    # --- hydrodynamics, on rates relative to the current ------------------------------------------------------
+    qr = np.empty(5)
+    for i in range(5):
+        qr[i] = qd[i]
+    qr[0] -= P[P_VCX]
+    qr[1] -= P[P_VCY]
+    u_r = c * qr[0] + s * qr[1]
+    v_r = -s * qr[0] + c * qr[1]
+    r = qd[2]
+    # link vectors a_i (transverse velocity of the link origin per q_dot) and their derivatives
+    k1 = bx * np.cos(t1) + by * np.sin(t1)
+    k1p = -bx * np.sin(t1) + by * np.cos(t1)
+    k2 = bx * np.cos(t1 + t2) + by * np.sin(t1 + t2)
+    k2p = -bx * np.sin(t1 + t2) + by * np.cos(t1 + t2)
+    ct2, st2 = np.cos(t2), np.sin(t2)
+    A = np.zeros((2, 5))
+    A[0, 0], A[0, 1], A[0, 2] = -s1, c1, k1
+    A[1, 0], A[1, 1], A[1, 2], A[1, 3] = -s2, c2, k2 + L1 * ct2, L1 * ct2
+    # a_dot_i = (d a_i / d q) q_dot
+    Ad = np.zeros((2, 5))
+    Ad[0, 0] = -c1 * (qd[2] + qd[3])
+    Ad[0, 1] = -s1 * (qd[2] + qd[3])
+    Ad[0, 2] = k1p * qd[3]
+    Ad[1, 0] = -c2 * w2
+    Ad[1, 1] = -s2 * w2
+    Ad[1, 2] = k2p * (qd[3] + qd[4]) - L1 * st2 * qd[4]
+    Ad[1, 3] = -L1 * st2 * qd[4]
+    E = np.zeros((2, 5))
+    E[0, 2], E[0, 3] = 1.0, 1.0
+    E[1, 2], E[1, 3], E[1, 4] = 1.0, 1.0, 1.0
+    LL = (L1, L2)
+
+    if P[P_ADDED] > 0.0:
+        m11, m22, m33 = P[P_MA11], P[P_MA22], P[P_MA33]
+        # hull: T M_A T^T
+        M[0, 0] += m11 * c * c + m22 * s * s
+        M[0, 1] += (m11 - m22) * c * s
+        M[1, 0] += (m11 - m22) * c * s
+        M[1, 1] += m11 * s * s + m22 * c * c
+        M[2, 2] += m33
+        # hull: M_A nu_r_dot|0 + C_A(nu_r) nu_r, body frame, then R
+        tx = m11 * r * v_r - m22 * v_r * r
+        ty = -m22 * r * u_r + m11 * u_r * r
+        tn = m22 * v_r * u_r - m11 * u_r * v_r
+        n[0] += c * tx - s * ty
+        n[1] += s * tx + c * ty
+        n[2] += tn
+        for i in range(2):
+            L = LL[i]
+            m = P[P_LMA1 + i]
+            alpha = 0.0
+            beta = 0.0
+            adot0 = 0.0
+            for k in range(5):
+                alpha += A[i, k] * qr[k]
+                beta += E[i, k] * qr[k]
+                adot0 += Ad[i, k] * qr[k]
+            p_a = m * (L * alpha + 0.5 * L * L * beta)
+            # (dA/dq)^T q_dot_r, column by column (only psi, theta1, theta2 columns are nonzero)
+            g = np.zeros(5)
+            if i == 0:
+                dpsi = -c1 * qr[0] - s1 * qr[1]
+                g[2] = dpsi
+                g[3] = dpsi + k1p * qr[2]
+            else:
+                dpsi = -c2 * qr[0] - s2 * qr[1]
+                g[2] = dpsi
+                g[3] = dpsi + k2p * qr[2]
+                g[4] = dpsi + (k2p - L1 * st2) * qr[2] - L1 * st2 * qr[3]
+            for k in range(5):
+                n[k] += m * adot0 * (L * A[i, k] + 0.5 * L * L * E[i, k]) + p_a * Ad[i, k] - p_a * g[k]
+                for j in range(5):
+                    M[k, j] += m * (L * A[i, k] * A[i, j]
+                                    + 0.5 * L * L * (A[i, k] * E[i, j] + E[i, k] * A[i, j])
+                                    + L * L * L / 3.0 * E[i, k] * E[i, j])
+
+    if P[P_DAMP] > 0.0:
+        du = (P[P_DL0] + P[P_DQ0] * abs(u_r)) * u_r
+        dv = (P[P_DL1] + P[P_DQ1] * abs(v_r)) * v_r
+        dr = (P[P_DL2] + P[P_DQ2] * abs(qr[2])) * qr[2]
+        n[0] += c * du - s * dv
+        n[1] += s * du + c * dv
+        n[2] += dr
+        for i in range(2):
+            L = LL[i]
+            kd = P[P_LKD1 + i]
+            alpha = 0.0
+            beta = 0.0
+            for k in range(5):
+                alpha += A[i, k] * qr[k]
+                beta += E[i, k] * qr[k]
+            f0 = 0.0
+            f1 = 0.0
+            for j in range(NGL):
+                sj = GL_S[j] * L
+                w = alpha + sj * beta
+                f = kd * abs(w) * w * GL_W[j] * L
+                f0 += f
+                f1 += sj * f
+            for k in range(5):
+                n[k] += A[i, k] * f0 + E[i, k] * f1
+
+    if P[P_FRIC] > 0.0:
+        n[3] += P[P_FC1] * np.tanh(qd[3] / P[P_EPS]) + P[P_FV1] * qd[3]
+        n[4] += P[P_FC2] * np.tanh(qd[4] / P[P_EPS]) + P[P_FV2] * qd[4]
+
+
+@njit
+def generalized_force(q, body_wrench, joint_torques, P, tau):
+    """tau = [R(psi) [X, Y], N, tau_1, tau_2] + d(q) (the disturbance, surge/sway in the body frame)."""
+    c, s = np.cos(q[2]), np.sin(q[2])
+    X = body_wrench[0] + P[P_D0]
+    Y = body_wrench[1] + P[P_D1]
+    tau[0] = c * X - s * Y
+    tau[1] = s * X + c * Y
+    tau[2] = body_wrench[2] + P[P_D2]
+    tau[3] = joint_torques[0] + P[P_D3]
+    tau[4] = joint_torques[1] + P[P_D4]
+
+
+@njit
+def forward_dynamics(q, qd, tau, P, qdd):
+    """q_ddot = M^-1 (tau - n); tau already holds the disturbance (see generalized_force)."""
+    M = np.empty((5, 5))
+    n = np.empty(5)
+    mass_and_bias(q, qd, P, M, n)
+    for i in range(5):
+        qdd[i] = tau[i] - n[i]
+    cholesky_solve(M, qdd)
+
+
+@njit
+def cholesky_solve(M, b):
+    """Solve M x = b in place (b <- x) for the symmetric positive definite M (overwritten by its factor).
+
+    Written out because numba's np.linalg needs SciPy's LAPACK, and a 5x5 Cholesky is a dozen lines.
+    """
+    nn = M.shape[0]
+    for j in range(nn):
+        d = M[j, j]
+        for k in range(j):
+            d -= M[j, k] * M[j, k]
+        if d <= 0.0:
+            raise ValueError('mass matrix is not positive definite')
+        d = np.sqrt(d)
+        M[j, j] = d
+        for i in range(j + 1, nn):
+            v = M[i, j]
+            for k in range(j):
+                v -= M[i, k] * M[j, k]
+            M[i, j] = v / d
+    for i in range(nn):           # L y = b
+        v = b[i]
+        for k in range(i):
+            v -= M[i, k] * b[k]
+        b[i] = v / M[i, i]
+    for i in range(nn - 1, -1, -1):  # L^T x = y
+        v = b[i]
+        for k in range(i + 1, nn):
+            v -= M[k, i] * b[k]
+        b[i] = v / M[i, i]
+
+
+@njit
+def state_derivative(x, u_thr, u_tq, P, B, T_thr, T_mot, dx):
+    """d/dt of the plant state x = [q (5), q_dot (5), thrust (4), joint torque (2)].
+
+    The actuators follow their (already saturated) commands with first-order lag; a zero time constant means
+    the actuator output is the command itself (its state derivative is then unused).
+    """
+    q = x[0:5]
+    qd = x[5:10]
+    thrust = np.empty(4)
+    torque = np.empty(2)
+    for i in range(4):
+        thrust[i] = x[10 + i] if T_thr > 0.0 else u_thr[i]
+        dx[10 + i] = (u_thr[i] - x[10 + i]) / T_thr if T_thr > 0.0 else 0.0
+    for i in range(2):
+        torque[i] = x[14 + i] if T_mot > 0.0 else u_tq[i]
+        dx[14 + i] = (u_tq[i] - x[14 + i]) / T_mot if T_mot > 0.0 else 0.0
+    wrench = np.zeros(3)
+    for r in range(3):
+        for i in range(4):
+            wrench[r] += B[r, i] * thrust[i]
+    tau = np.empty(5)
+    generalized_force(q, wrench, torque, P, tau)
+    qdd = np.empty(5)
+    forward_dynamics(q, qd, tau, P, qdd)
+    for i in range(5):
+        dx[i] = qd[i]
+        dx[5 + i] = qdd[i]
+
+
+@njit
+def rk4_steps(x, u_thr, u_tq, dt, n_steps, P, B, T_thr, T_mot):
+    """Advance x in place by n_steps classical RK4 steps of dt with the commands held (zero-order hold)."""
+    nx = x.shape[0]
+    k1 = np.empty(nx)
+    k2 = np.empty(nx)
+    k3 = np.empty(nx)
+    k4 = np.empty(nx)
+    xt = np.empty(nx)
+    for _ in range(n_steps):
+        state_derivative(x, u_thr, u_tq, P, B, T_thr, T_mot, k1)
+        for i in range(nx):
+            xt[i] = x[i] + 0.5 * dt * k1[i]
+        state_derivative(xt, u_thr, u_tq, P, B, T_thr, T_mot, k2)
+        for i in range(nx):
+            xt[i] = x[i] + 0.5 * dt * k2[i]
+        state_derivative(xt, u_thr, u_tq, P, B, T_thr, T_mot, k3)
+        for i in range(nx):
+            xt[i] = x[i] + dt * k3[i]
+        state_derivative(xt, u_thr, u_tq, P, B, T_thr, T_mot, k4)
+        for i in range(nx):
+            x[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+        if T_thr <= 0.0:
+            for i in range(4):
+                x[10 + i] = u_thr[i]
+        if T_mot <= 0.0:
+            for i in range(2):
+                x[14 + i] = u_tq[i]
