@@ -346,3 +346,27 @@ def rk4_steps(x, u_thr, u_tq, dt, n_steps, P, B, T_thr, T_mot):
         if T_mot <= 0.0:
             for i in range(2):
                 x[14 + i] = u_tq[i]
+
+
+@njit
+def task_kinematics(q, qd, P, mu, J, jdqd):
+    """End effector mu = p + R b + L1 u1 + L2 u2, its Jacobian J (2x5) and J_dot q_dot."""
+    psi = q[2]
+    p1 = psi + q[3]
+    p2 = p1 + q[4]
+    c, s = np.cos(psi), np.sin(psi)
+    c1, s1, c2, s2 = np.cos(p1), np.sin(p1), np.cos(p2), np.sin(p2)
+    bx, by, L1, L2 = P[P_BX], P[P_BY], P[P_L1], P[P_L2]
+    rbx, rby = c * bx - s * by, s * bx + c * by
+    mu[0] = q[0] + rbx + L1 * c1 + L2 * c2
+    mu[1] = q[1] + rby + L1 * s1 + L2 * s2
+    J[0, 0], J[0, 1], J[1, 0], J[1, 1] = 1.0, 0.0, 0.0, 1.0
+    J[0, 2] = -rby - L1 * s1 - L2 * s2
+    J[1, 2] = rbx + L1 * c1 + L2 * c2
+    J[0, 3] = -L1 * s1 - L2 * s2
+    J[1, 3] = L1 * c1 + L2 * c2
+    J[0, 4] = -L2 * s2
+    J[1, 4] = L2 * c2
+    w0, w1, w2 = qd[2], qd[2] + qd[3], qd[2] + qd[3] + qd[4]
+    jdqd[0] = -w0 * w0 * rbx - L1 * w1 * w1 * c1 - L2 * w2 * w2 * c2
+    jdqd[1] = -w0 * w0 * rby - L1 * w1 * w1 * s1 - L2 * w2 * w2 * s2

@@ -75,3 +75,17 @@ def test_cholesky_solve():
     x = b.copy()
     F.cholesky_solve(M.copy(), x)
     assert np.abs(M @ x - b).max() < 1e-12
+
+
+def test_task_kinematics_match_pinocchio():
+    model = AUVMSModel(plant_params().model)
+    P = F.pack(model)
+    rng = np.random.default_rng(11)
+    mu, J, jd = np.empty(2), np.empty((2, 5)), np.empty(2)
+    for _ in range(100):
+        q, qd = rng.normal(size=5) * 2.0, rng.normal(size=5)
+        F.task_kinematics(q, qd, P, mu, J, jd)
+        mu_r, J_r, jd_r = model.task_kinematics(q, qd)
+        assert np.abs(mu - mu_r).max() < 1e-12
+        assert np.abs(J - J_r).max() < 1e-12
+        assert np.abs(jd - jd_r).max() < 1e-11
