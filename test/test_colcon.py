@@ -129,6 +129,7 @@ def test_executable_starts_with_help(workspace, exe, tmp_path):
     # cwd outside the repository and the workspace source: imports must resolve through the install.
     run = _run([path, '--help'], workspace['env'], tmp_path, timeout=120)
     output = run.stdout + run.stderr
-    assert run.returncode == 0, f'`{exe} --help` exited {run.returncode}:\n{output[-3000:]}'
+    rc, last_line = run.returncode, (run.stderr.strip().splitlines() or [''])[-1]
+    assert rc == 0, f'`{exe} --help` exited {rc}: {last_line}\n{output[-3000:]}'
     assert 'usage' in run.stdout.lower(), f'`{exe} --help` printed no usage:\n{output[-3000:]}'
     assert 'Traceback' not in output, output[-3000:]
