@@ -51,3 +51,22 @@
     simulation:
       dt: 0.001                 # s (1 kHz)
       seed: 1
+    trajectory:                 # desired end-effector motion (auvms_control/trajectory.py; the trajectory node)
+      mode: circle              # circle | hold (stay at the start point) | goto (quintic to target)
+      radius: 2.0               # m
+      period: 60.0              # s per lap, ramps included: the circle closes at laps * period
+      direction: ccw            # ccw | cw
+      start_angle: -1.5707963267948966  # rad, start point seen from the centre: -pi/2 puts the centre +y of
+                                        # the start, so the first motion is +x (surge: the hull's easy axis)
+      laps: 1.0                 # 0 = endless
+      duration: 0.0             # s; > 0 replaces laps (laps = duration / period)
+      smooth_time: 2.0          # s of smooth start and stop (0: the paper's velocity step at t = 0)
+      target: [0.0, 0.0]        # m, world: the goto end point
+      goto_duration: 10.0       # s
+      blend_time: 3.0           # s to take over the old velocity when a parameter change switches trajectories
+      horizon: 2.0              # s of future points per message
+      horizon_dt: 0.05          # s between points
+      publish_rate: 10.0        # Hz of sim time
+      start: [0.0, 0.0]         # m, the start point when start_from_state is false
+      start_from_state: true    # start at the first pose on end_effector/pose
+      start_time: -1.0          # sim time of t = 0, s; < 0: the first /clock or state message
