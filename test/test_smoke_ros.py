@@ -116,7 +116,7 @@ time.sleep(600)
     ((), signal.SIGINT),
     (('SIGINT',), signal.SIGTERM),
     (('SIGINT', 'SIGTERM'), signal.SIGKILL),
-])
+], ids=['sigint', 'ignores-sigint', 'ignores-sigint-and-sigterm'])
 def test_stop_escalates_sigint_sigterm_sigkill(tmp_path, ignored, ended_by):
     proc = NodeProcess([sys.executable, '-c', STUBBORN, *ignored], stdout=tmp_path / 'out',
                        stderr=tmp_path / 'err')
