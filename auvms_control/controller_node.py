@@ -1,0 +1,306 @@
+"""The ``controller`` node: the task-space controller (auvms_control.controller) on ROS 2 topics. On sim time.
+
+It pairs ``odom`` and ``joint_states`` by stamp, evaluates the desired end-effector state at that stamp from the
+latest ``trajectory`` (a horizon of points), runs the control law and answers with ``cmd/thrusters`` and
+``cmd/joint_torques`` stamped with the state's stamp (the lockstep handshake), plus the body wrench before
+allocation, the tracking error and the disturbance estimate.
+
+Without a trajectory covering the state's stamp it answers nothing when ``wait_for_trajectory`` is true (a
+lockstep simulator then waits, which keeps runs deterministic; a free-running one zeroes its actuators after its
+command timeout), or zero commands when false (beyond the horizon it then holds the horizon's last point).
+When the state stops for ``state_timeout`` wall seconds it publishes zero commands once.
+A state stamp seen before is answered with the same command (a re-sent state is not integrated twice).
+"""
+from __future__ import annotations
+
+import math
+import sys
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import Vector3Stamped, WrenchStamped
+from nav_msgs.msg import Odometry
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+from auvms_sim import conversions as cv
+from auvms_sim.nodeutil import TypedParameters, defaults_of, field_docs, run_node, usage_text
+from auvms_sim.params import PLANT_SECTIONS, PlantParams, _b, _f, from_dict
+
+from .controller import ControllerParams, TaskSpaceController
+from .trajectory import sampler_from_msg
+
+NODE_NAME = 'controller'
+
+
+@dataclass
+class ControllerNodeParams:
+    """The controller node's own parameters (top-level ROS names)."""
+    wait_for_trajectory: bool = _b(True, 'answer no state that the trajectory does not cover (lockstep); '
+                                         'false: zero commands / hold the last point')
+    state_timeout: float = _f(0.5, 'pos', 'wall s without a state after which zero commands are published once')
+    diagnostics_period: float = _f(1.0, 'pos', 'wall s between /diagnostics messages')
+
+
+@dataclass
+class ControllerConfig:
+    plant: PlantParams
+    controller: ControllerParams
+    node: ControllerNodeParams
+
+
+def build_config(data: dict) -> ControllerConfig:
+    plant = from_dict(PlantParams, {k: data[k] for k in PLANT_SECTIONS if k in data})
+    ctrl = from_dict(ControllerParams, data.get('controller'), 'controller.')
+    node = from_dict(ControllerNodeParams,
+                     {k: data[k] for k in data if k in ControllerNodeParams.__annotations__})
+    return ControllerConfig(plant, ctrl, node)
+
+
+def frozen_reason(name: str) -> str | None:
+    if name.split('.', 1)[0] in PLANT_SECTIONS:
+        return "cannot change at runtime: the controller's model is built from it at start (restart the controller)"
+    if name == 'controller.rate':
+        return 'cannot change at runtime: the control period is fixed for a run'
+    return None
+
+
+def all_defaults() -> dict:
+    d = defaults_of(PlantParams())
+    d.update(defaults_of(ControllerParams(), 'controller.'))
+    d.update(defaults_of(ControllerNodeParams()))
+    return d
+
+
+def all_docs() -> dict:
+    d = field_docs(PlantParams)
+    d.update(field_docs(ControllerParams, 'controller.'))
+    d.update(field_docs(ControllerNodeParams))
+    return d
+
+
+TOPICS = ('odom [nav_msgs/Odometry] (in)', 'joint_states [sensor_msgs/JointState] (in)',
+          'trajectory [trajectory_msgs/MultiDOFJointTrajectory, transient local] (in)',
+          'cmd/thrusters [sensor_msgs/JointState: thruster_1..4 effort N] (out)',
+          'cmd/joint_torques [sensor_msgs/JointState: joint1, joint2 effort N m] (out)',
+          'controller/body_wrench [geometry_msgs/WrenchStamped, base_link] (out)',
+          'controller/tracking_error [geometry_msgs/Vector3Stamped, world, m] (out)',
+          'controller/disturbance_estimate [geometry_msgs/Vector3Stamped, world, N] (out)',
+          '/diagnostics [diagnostic_msgs/DiagnosticArray] (out)')
+
+
+# --- helpers (pure) ------------------------------------------------------------------------------------------------
+
+def desired_at(sampler, t: float, wait: bool):
+    """(mu_d, mu_dot_d, mu_ddot_d) at t from a trajectory.PointSampler, or None when the controller must wait.
+
+    Before the horizon's first point the sampler holds it (the start point, at rest): covered. After the last
+    point: None when ``wait`` (lockstep: the next message will cover it), else the last point held at rest.
+    """
+    if sampler is None or (wait and t > sampler.t_end):
+        return None
+    return sampler.sample(t)
+
+
+def carry_state(old: TaskSpaceController, new: TaskSpaceController) -> None:
+    """Continue ``old``'s run with ``new``'s parameters: integrators, estimator state, time, last output."""
+    for attr in ('heading', 'integral', 't_prev', 'last', 'stats'):
+        setattr(new, attr, getattr(old, attr))
+    if new.params.has_estimator and old.params.has_estimator:
+        for attr in ('initial', 'eta', 'eta_dot', 'tau_hat'):
+            setattr(new.estimator, attr, getattr(old.estimator, attr))
+
+
+# --- the node -----------------------------------------------------------------------------------------------------
+
+class ControllerNode(Node):
+    """The controller; see the module docstring."""
+
+    def __init__(self, **node_kwargs):
+        super().__init__(NODE_NAME, **node_kwargs)
+        self.finished = False
+        self.exit_code = 0
+        self.params = TypedParameters(self, all_defaults(), all_docs(), build_config, frozen_reason,
+                                      self._on_params_changed)
+        self.cfg = self.params.current()  # ParamError ends the node (exit 2)
+        self.params.watch()
+        self.ctrl = TaskSpaceController(self.cfg.controller, self.cfg.plant)
+        self.seed = self.cfg.plant.simulation.seed
+
+        qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+        traj_qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        pub = self.create_publisher
+        self.pub_thr = pub(JointState, 'cmd/thrusters', qos)
+        self.pub_jt = pub(JointState, 'cmd/joint_torques', qos)
+        self.pub_wrench = pub(WrenchStamped, 'controller/body_wrench', qos)
+        self.pub_error = pub(Vector3Stamped, 'controller/tracking_error', qos)
+        self.pub_dist = pub(Vector3Stamped, 'controller/disturbance_estimate', qos)
+        self.pub_diag = pub(DiagnosticArray, '/diagnostics', qos)
+        self.create_subscription(Odometry, 'odom', self._on_odom, qos)
+        self.create_subscription(JointState, 'joint_states', self._on_joint_states, qos)
+        self.create_subscription(MultiDOFJointTrajectory, 'trajectory', self._on_trajectory, traj_qos)
+
+        self.counters = {'states': 0, 'answers': 0, 'repeated_answers': 0, 'refused_odom': 0,
+                         'refused_joint_states': 0, 'trajectories': 0, 'refused_trajectories': 0,
+                         'waiting_for_trajectory': 0, 'zero_outputs': 0, 'state_timeouts': 0, 'resets': 0,
+                         'parameter_changes_refused': 0}
+        self.odom = None    # (stamp ns, pose, nu)
+        self.arm = None     # (stamp ns, pos, vel)
+        self.desired = None
+        self.pending = None  # a paired state waiting for a trajectory that covers it
+        self.last_stamp = None
+        self.last_answer = None  # the messages of the last answer, re-sent for a repeated stamp
+        self.psi_prev = None
+        self.started = False
+        self.last_state_wall = None
+        self.timed_out = False
+        self._warned_at = {}
+        self.create_timer(0.1, self._check_state_timeout)
+        self.create_timer(self.cfg.node.diagnostics_period, self._publish_diagnostics)
+        self.get_logger().info(f'variant {self.cfg.controller.variant} at {self.cfg.controller.rate:g} Hz')
+
+    # --- parameters -------------------------------------------------------------------------------------------
+    def _on_params_changed(self, cfg, names):
+        old = self.ctrl
+        self.cfg = cfg
+        if any(n.startswith('controller.') for n in names):
+            new = TaskSpaceController(cfg.controller, cfg.plant)
+            carry_state(old, new)
+            self.ctrl = new
+        self.get_logger().info(f'parameters changed: {", ".join(sorted(names))}')
+
+    def _warn(self, key, text, every=2.0):
+        now = time.monotonic()
+        if now - self._warned_at.get(key, -math.inf) >= every:
+            self._warned_at[key] = now
+            self.get_logger().warning(text)
+
+    # --- inputs -----------------------------------------------------------------------------------------------
+    def _on_odom(self, msg):
+        try:
+            self.odom = cv.odometry_to_vehicle(msg)
+        except cv.MessageError as exc:
+            self.counters['refused_odom'] += 1
+            self._warn('odom', f'odom refused: {exc} [{self.counters["refused_odom"]} so far]')
+            return
+        self._try_pair()
+
+    def _on_joint_states(self, msg):
+        try:
+            self.arm = cv.joint_state_to_arm(msg)
+        except cv.MessageError as exc:
+            self.counters['refused_joint_states'] += 1
+            self._warn('js', f'joint_states refused: {exc} [{self.counters["refused_joint_states"]} so far]')
+            return
+        self._try_pair()
+
+    def _on_trajectory(self, msg):
+        try:
+            self.desired = sampler_from_msg(msg)
+        except ValueError as exc:
+            self.counters['refused_trajectories'] += 1
+            self._warn('traj', f'trajectory refused: {exc}')
+            return
+        self.counters['trajectories'] += 1
+        if self.pending is not None:
+            state, self.pending = self.pending, None
+            self._answer(*state)
+
+    def _try_pair(self):
+        if self.odom is None or self.arm is None or self.odom[0] != self.arm[0]:
+            return
+        (stamp, pose, nu), (_, pos, vel) = self.odom, self.arm
+        self.odom = self.arm = None  # a re-sent state pairs again, once
+        self.last_state_wall = time.monotonic()
+        if self.timed_out:
+            self.timed_out = False
+            self.get_logger().info('state again')
+        self._answer(stamp, pose, nu, pos, vel)
+
+    # --- the answer -------------------------------------------------------------------------------------------
+    def _answer(self, stamp, pose, nu, pos, vel):
+        if stamp == self.last_stamp and self.last_answer is not None:
+            self.counters['repeated_answers'] += 1
+            for pub, msg in zip((self.pub_thr, self.pub_jt), self.last_answer):
+                pub.publish(msg)
+            return
+        if self.last_stamp is not None and stamp < self.last_stamp:
+            self.get_logger().warning('state time went backwards (simulator restarted?): controller reset')
+            self.started = False
+            self.psi_prev = None
+        t = cv.ns_to_time(stamp)
+        wait = self.cfg.node.wait_for_trajectory
+        desired = desired_at(self.desired, t, wait)
+        if desired is None:
+            if wait:
+                self.pending = (stamp, pose, nu, pos, vel)
+                self.counters['waiting_for_trajectory'] += 1
+                self._warn('wait', f'waiting for a trajectory that covers t = {t:.3f} s', every=5.0)
+            else:
+                self._publish_zero(stamp)
+            return
+        q, qd = cv.state_from_messages(pose, nu, pos, vel, self.psi_prev)
+        self.psi_prev = q[2]
+        if not self.started:
+            self.ctrl.reset(q, self.seed)
+            self.started = True
+            self.counters['resets'] += 1
+        out = self.ctrl.update(t, q, qd, *desired)
+        self.counters['states'] += 1
+        self._publish(stamp, out.thrusters, out.joint_torques)
+        st = cv.ns_to_stamp(stamp)
+        self.pub_wrench.publish(cv.wrench_msg(st, out.body_wrench))
+        self.pub_error.publish(cv.vector_msg(st, out.error))
+        self.pub_dist.publish(cv.vector_msg(st, out.tau_dis_hat))
+
+    def _publish(self, stamp, thrusters, torques):
+        st = cv.ns_to_stamp(stamp)
+        msgs = (cv.command_msg(st, cv.THRUSTER_NAMES, thrusters), cv.command_msg(st, cv.JOINT_NAMES, torques))
+        self.pub_thr.publish(msgs[0])
+        self.pub_jt.publish(msgs[1])
+        self.last_stamp = stamp
+        self.last_answer = msgs
+        self.counters['answers'] += 1
+
+    def _publish_zero(self, stamp):
+        self.counters['zero_outputs'] += 1
+        self._publish(stamp, np.zeros(4), np.zeros(2))
+
+    def _check_state_timeout(self):
+        if self.last_state_wall is None or self.timed_out:
+            return
+        if time.monotonic() - self.last_state_wall > self.cfg.node.state_timeout:
+            self.timed_out = True
+            self.counters['state_timeouts'] += 1
+            self.get_logger().warning(f'no state for {self.cfg.node.state_timeout:g} s: zero commands')
+            if self.last_stamp is not None:
+                self._publish_zero(self.last_stamp)
+
+    def _publish_diagnostics(self):
+        self.counters['parameter_changes_refused'] = self.params.refused
+        c = dict(self.counters)
+        c.update({f'law_{k}': v for k, v in self.ctrl.stats.items()})
+        c['variant'] = self.cfg.controller.variant
+        refused = c['refused_odom'] + c['refused_joint_states'] + c['refused_trajectories']
+        level = 1 if refused or self.timed_out else 0
+        text = 'ok' if not level else ('input refused' if refused else 'no state')
+        now = self.get_clock().now().nanoseconds * 1e-9
+        self.pub_diag.publish(cv.diagnostics_msg(now, f'auvms/{self.get_name()}', c, text, level))
+
+    def on_shutdown(self):
+        pass
+
+
+def main(argv=None) -> int:
+    argv = list(sys.argv if argv is None else argv)
+    usage = usage_text('controller', __doc__.strip().splitlines()[0], all_defaults(), all_docs(), TOPICS)
+    return run_node(ControllerNode, argv, usage, 'controller', sim_time=True)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,354 @@
+"""The ``simulator`` node: the AUVMS plant (auvms_sim.plant) on ROS 2 topics. It owns /clock.
+
+Modes (parameter ``mode``):
+
+* ``lockstep``: the simulator advances one control period (1 / controller.rate; the plant integrates at
+  simulation.dt inside) only when both commands stamped with the current state's stamp have arrived, then
+  publishes the new state. As fast as the machine allows and deterministic: the same seed gives the same state
+  stream. If no answer comes within ``lockstep_timeout`` wall seconds the current state is published again (a
+  lost message, or a controller started late, cannot deadlock the loop).
+* ``free_run``: a wall timer advances one control period every 1 / (controller.rate * real_time_factor) s with
+  the latest commands; a command older than ``command_timeout`` s of sim time is replaced by zero (said once).
+
+Commands are refused (never integrated) when they are not finite, have the wrong length or unknown names; each
+refusal is counted on /diagnostics with a throttled warning. With ``duration`` > 0 (sim s) the node stops
+cleanly (exit 0) once the simulated time reaches it.
+"""
+from __future__ import annotations
+
+import math
+import sys
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Odometry
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from visualization_msgs.msg import MarkerArray
+
+from . import conversions as cv
+from .nodeutil import TypedParameters, defaults_of, field_docs, run_node, usage_text
+from .params import PLANT_SECTIONS, ParamError, PlantParams, _f, _s, from_dict
+from .plant import Plant
+
+NODE_NAME = 'simulator'
+MODES = ('lockstep', 'free_run')
+DEFAULT_RATE = 200.0  # Hz; only used when the controller module is unavailable (same as ControllerParams)
+
+
+@dataclass
+class SimulatorNodeParams:
+    """The simulator node's own parameters (top-level ROS names)."""
+    mode: str = _s('lockstep', MODES, 'lockstep: advance on command; free_run: advance on a wall timer')
+    real_time_factor: float = _f(1.0, 'pos', 'free_run: sim seconds per wall second')
+    command_timeout: float = _f(0.5, 'pos', 'free_run: sim s without a command after which it is zeroed')
+    duration: float = _f(0.0, 'nonneg', 'sim s after which the node stops (exit 0); 0 = run until stopped')
+    lockstep_timeout: float = _f(0.5, 'pos', 'lockstep: wall s without an answer before the state is re-sent')
+    markers_period: float = _f(0.1, 'nonneg', 'sim s between MarkerArray messages; 0 = none')
+    diagnostics_period: float = _f(1.0, 'pos', 'wall s between /diagnostics messages')
+
+
+def _controller_rate_default() -> float:
+    try:
+        from auvms_control.controller import ControllerParams
+        return float(ControllerParams().rate)
+    except ImportError:
+        return DEFAULT_RATE
+
+
+@dataclass
+class SimulatorConfig:
+    plant: PlantParams
+    node: SimulatorNodeParams
+    rate: float
+    substeps: int   # plant steps per control period
+
+
+def build_config(data: dict) -> SimulatorConfig:
+    """The simulator's typed configuration from a nested dict of its parameters; ParamError if one is bad."""
+    plant = from_dict(PlantParams, {k: data[k] for k in PLANT_SECTIONS if k in data})
+    node = from_dict(SimulatorNodeParams, {k: data[k] for k in data if k in SimulatorNodeParams.__annotations__})
+    rate = data.get('controller', {}).get('rate', _controller_rate_default())
+    rate = from_dict(_Rate, {'rate': rate}, 'controller.').rate
+    return SimulatorConfig(plant, node, rate, control_substeps(rate, plant.simulation.dt))
+
+
+@dataclass
+class _Rate:
+    rate: float = _f(DEFAULT_RATE, 'pos', 'Hz')
+
+
+def control_substeps(rate: float, dt: float) -> int:
+    """Plant steps per control period; the period must be a whole number of steps (else ParamError)."""
+    n = 1.0 / (rate * dt)
+    k = int(round(n))
+    if k < 1 or abs(n - k) > 1e-6 * max(1.0, n):
+        raise ParamError('controller.rate', f'the control period 1/rate = {1.0 / rate:g} s must be a whole '
+                         f'number (>= 1) of simulation steps (simulation.dt = {dt:g} s)')
+    return k
+
+
+def frozen_reason(name: str) -> str | None:
+    if name.split('.', 1)[0] in PLANT_SECTIONS:
+        return 'cannot change at runtime: the plant is built from it at start (restart the simulator)'
+    if name == 'controller.rate':
+        return 'cannot change at runtime: the control period is fixed for a run'
+    return None
+
+
+def all_defaults() -> dict:
+    d = defaults_of(PlantParams())
+    d['controller.rate'] = _controller_rate_default()
+    d.update(defaults_of(SimulatorNodeParams()))
+    return d
+
+
+def all_docs() -> dict:
+    d = field_docs(PlantParams)
+    d['controller.rate'] = 'Hz, control rate: the simulator advances 1/rate per command'
+    d.update(field_docs(SimulatorNodeParams))
+    return d
+
+
+TOPICS = ('/clock [rosgraph_msgs/Clock] (out)', 'joint_states [sensor_msgs/JointState] (out)',
+          'odom [nav_msgs/Odometry] (out)', 'end_effector/pose [geometry_msgs/PoseStamped] (out)',
+          'ground_truth/odom, ground_truth/joint_states, ground_truth/end_effector/pose (out)',
+          'markers [visualization_msgs/MarkerArray] (out)', '/diagnostics [diagnostic_msgs/DiagnosticArray] (out)',
+          'cmd/thrusters [sensor_msgs/JointState: thruster_1..4 effort N] (in)',
+          'cmd/joint_torques [sensor_msgs/JointState: joint1, joint2 effort N m] (in)')
+
+
+class SimulatorNode(Node):
+    """The simulator; see the module docstring."""
+
+    def __init__(self, **node_kwargs):
+        super().__init__(NODE_NAME, **node_kwargs)
+        self.finished = False
+        self.exit_code = 0
+        # It owns /clock: its own clock is wall time whatever a shared params file says.
+        if self.get_parameter('use_sim_time').value:
+            self.get_logger().warning('use_sim_time ignored: the simulator publishes /clock itself')
+        self.set_parameters([Parameter('use_sim_time', Parameter.Type.BOOL, False)])
+
+        self.params = TypedParameters(self, all_defaults(), all_docs(), build_config, frozen_reason,
+                                      self._on_params_changed)
+        cfg = self.params.current()  # ParamError ends the node (exit 2) before anything is published
+        self.params.watch()
+        self.cfg = cfg
+        self.plant = Plant(cfg.plant)
+        self.model = self.plant.model
+        self.period = cfg.substeps * self.plant.dt
+        sp = cfg.plant.sensors
+        self.pose_var = [s * s for s in sp.pose_noise]
+        self.twist_var = [s * s for s in sp.velocity_noise]
+        v = cfg.plant.model.vehicle
+        self.hull = (v.length, v.width, v.height)
+        self.link_radii = list(cfg.plant.model.arm.link_radii)
+
+        qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+        pub = self.create_publisher
+        self.pub_clock = pub(Clock, '/clock', qos)
+        self.pub_js = pub(JointState, 'joint_states', qos)
+        self.pub_odom = pub(Odometry, 'odom', qos)
+        self.pub_ee = pub(PoseStamped, 'end_effector/pose', qos)
+        self.pub_gt_odom = pub(Odometry, 'ground_truth/odom', qos)
+        self.pub_gt_js = pub(JointState, 'ground_truth/joint_states', qos)
+        self.pub_gt_ee = pub(PoseStamped, 'ground_truth/end_effector/pose', qos)
+        self.pub_markers = pub(MarkerArray, 'markers', qos)
+        self.pub_diag = pub(DiagnosticArray, '/diagnostics', qos)
+        self.create_subscription(JointState, 'cmd/thrusters', self._on_thrusters, qos)
+        self.create_subscription(JointState, 'cmd/joint_torques', self._on_joint_torques, qos)
+
+        self.counters = {'steps': 0, 'plant_steps': 0, 'refused_commands': 0, 'refused_thrusters': 0,
+                         'refused_joint_torques': 0, 'stale_commands': 0, 'lockstep_waits': 0,
+                         'command_timeouts': 0, 'plant_rejected_commands': 0, 'parameter_changes_refused': 0}
+        # Latest valid command per input: (stamp ns, values, sim time received).
+        self.cmd = {'thrusters': None, 'joint_torques': None}
+        self.timed_out = {'thrusters': False, 'joint_torques': False}
+        self._warned_at = {}
+        self.next_marker_t = 0.0
+        self.wall_start = None
+        self.sim_start = 0.0
+
+        self.measurement = self.plant.reset()
+        self.sim_origin = self.plant.t  # command ages count from here until the first command
+        self.stamp = cv.time_to_ns(self.plant.t)
+        self.last_publish_wall = time.monotonic()
+        self._timer_free = None
+        self._timer_watchdog = None
+        self._configure_timers()
+        self.create_timer(cfg.node.diagnostics_period, self._publish_diagnostics)
+        self.get_logger().info(
+            f'{cfg.node.mode}: control period {self.period * 1e3:g} ms = {cfg.substeps} x {self.plant.dt * 1e3:g} ms'
+            + (f', {cfg.node.duration:g} s' if cfg.node.duration > 0 else '')
+            + (f', real-time factor {cfg.node.real_time_factor:g}' if cfg.node.mode == 'free_run' else ''))
+        self._publish_state()
+
+    # --- parameters -----------------------------------------------------------------------------------------
+    def _on_params_changed(self, cfg, names):
+        self.cfg = cfg
+        self.counters['parameter_changes_refused'] = self.params.refused
+        self.get_logger().info(f'parameters changed: {", ".join(sorted(names))}')
+        self._configure_timers()
+
+    def _configure_timers(self):
+        node = self.cfg.node
+        for attr in ('_timer_free', '_timer_watchdog'):
+            timer = getattr(self, attr)
+            if timer is not None:
+                self.destroy_timer(timer)
+                setattr(self, attr, None)
+        if node.mode == 'free_run':
+            self._timer_free = self.create_timer(self.period / node.real_time_factor, self._free_run_tick)
+        else:
+            self._timer_watchdog = self.create_timer(min(0.1, node.lockstep_timeout / 2), self._watchdog)
+        self.wall_start = None
+
+    # --- commands -------------------------------------------------------------------------------------------
+    def _warn(self, key, text, every=2.0):
+        now = time.monotonic()
+        if now - self._warned_at.get(key, -math.inf) >= every:
+            self._warned_at[key] = now
+            self.get_logger().warning(text)
+
+    def _on_thrusters(self, msg):
+        self._on_command(msg, 'thrusters', cv.THRUSTER_NAMES, 'cmd/thrusters')
+
+    def _on_joint_torques(self, msg):
+        self._on_command(msg, 'joint_torques', cv.JOINT_NAMES, 'cmd/joint_torques')
+
+    def _on_command(self, msg, key, names, topic):
+        try:
+            stamp, values = cv.parse_command(msg, names, topic)
+        except cv.MessageError as exc:
+            self.counters['refused_commands'] += 1
+            self.counters[f'refused_{key}'] += 1
+            self._warn(key, f'command refused (not integrated): {exc} '
+                            f'[{self.counters[f"refused_{key}"]} refused so far]')
+            return
+        if self.cfg.node.mode == 'lockstep' and stamp != self.stamp:
+            self.counters['stale_commands'] += 1  # answers a state already left behind (e.g. a re-send)
+            return
+        self.cmd[key] = (stamp, values, self.plant.t)
+        if self.timed_out[key]:
+            self.timed_out[key] = False
+            self.get_logger().info(f'{topic}: commands again')
+        if self.cfg.node.mode == 'lockstep':
+            self._lockstep_try_advance()
+
+    # --- stepping -------------------------------------------------------------------------------------------
+    def _lockstep_try_advance(self):
+        thr, jt = self.cmd['thrusters'], self.cmd['joint_torques']
+        if self.finished or thr is None or jt is None or thr[0] != self.stamp or jt[0] != self.stamp:
+            return
+        self.cmd = {'thrusters': None, 'joint_torques': None}
+        self._advance(thr[1], jt[1])
+
+    def _free_run_tick(self):
+        if self.finished:
+            return
+        cmds = []
+        for key, n, topic in (('thrusters', 4, 'cmd/thrusters'), ('joint_torques', 2, 'cmd/joint_torques')):
+            c = self.cmd[key]
+            age = self.plant.t - (self.sim_origin if c is None else c[2])
+            if age > self.cfg.node.command_timeout:
+                if not self.timed_out[key]:
+                    self.timed_out[key] = True
+                    self.counters['command_timeouts'] += 1
+                    self.get_logger().warning(
+                        f'{topic}: no command for {self.cfg.node.command_timeout:g} s (sim time): actuators '
+                        'commanded to zero')
+                cmds.append(np.zeros(n))
+            else:
+                cmds.append(c[1])
+        self._advance(*cmds)
+
+    def _advance(self, thrusters, joint_torques):
+        if self.wall_start is None:
+            self.wall_start, self.sim_start = time.monotonic(), self.plant.t
+        before = self.plant.rejected_commands
+        self.measurement, _ = self.plant.advance(thrusters, joint_torques, self.cfg.substeps)
+        self.counters['plant_rejected_commands'] += self.plant.rejected_commands - before
+        self.counters['steps'] += 1
+        self.counters['plant_steps'] += self.cfg.substeps
+        self.stamp = cv.time_to_ns(self.plant.t)
+        self._publish_state()
+        d = self.cfg.node.duration
+        if d > 0 and self.plant.t >= d - 0.5 * self.plant.dt:
+            self.finished = True
+            self.get_logger().info(f'duration {d:g} s reached after {self.counters["steps"]} control periods '
+                                   f'({self._real_time_factor():.1f}x real time)')
+
+    def _watchdog(self):
+        if self.finished:
+            return
+        if time.monotonic() - self.last_publish_wall >= self.cfg.node.lockstep_timeout:
+            self.counters['lockstep_waits'] += 1
+            if self.counters['steps'] > 0:
+                self._warn('lockstep', f'no command for the state at t = {self.plant.t:.3f} s within '
+                                       f'{self.cfg.node.lockstep_timeout:g} s: sent again', every=5.0)
+            self._publish_state()
+
+    def _real_time_factor(self) -> float:
+        if self.wall_start is None:
+            return 0.0
+        wall = time.monotonic() - self.wall_start
+        return (self.plant.t - self.sim_start) / wall if wall > 0 else 0.0
+
+    # --- publishing -----------------------------------------------------------------------------------------
+    def _publish_state(self):
+        """/clock, then the measured state (what the controller waits for), then ground truth and markers."""
+        m, s = self.measurement, self.plant.state
+        t = s.t
+        self.pub_clock.publish(cv.clock_msg(t))
+        self.pub_odom.publish(cv.odometry_msg(t, m.q, m.nu, self.pose_var, self.twist_var))
+        self.pub_js.publish(cv.arm_state_msg(t, m.q, m.qd, s.joint_torque))
+        self.last_publish_wall = time.monotonic()
+        if self.pub_ee.get_subscription_count():
+            self.pub_ee.publish(cv.end_effector_msg(t, m.q, self.model.end_effector(m.q)))
+        if self.pub_gt_odom.get_subscription_count():
+            self.pub_gt_odom.publish(cv.odometry_msg(t, s.q, self.model.body_velocity(s.q, s.qd)))
+        if self.pub_gt_js.get_subscription_count():
+            self.pub_gt_js.publish(cv.arm_state_msg(t, s.q, s.qd, s.joint_torque))
+        if self.pub_gt_ee.get_subscription_count():
+            self.pub_gt_ee.publish(cv.end_effector_msg(t, s.q, self.model.end_effector(s.q)))
+        mp = self.cfg.node.markers_period
+        if mp > 0 and t >= self.next_marker_t - 1e-9:
+            self.next_marker_t = t + mp
+            if self.pub_markers.get_subscription_count():
+                self.pub_markers.publish(cv.markers_msg(t, s.q, self.model.frame_positions(s.q), self.hull,
+                                                        self.link_radii))
+
+    def _publish_diagnostics(self):
+        self.counters['parameter_changes_refused'] = self.params.refused
+        c = dict(self.counters)
+        c['mode'] = self.cfg.node.mode
+        c['sim_time'] = f'{self.plant.t:.3f}'
+        c['real_time_factor'] = f'{self._real_time_factor():.2f}'
+        refused = c['refused_commands'] + c['plant_rejected_commands']
+        level = 1 if refused or c['command_timeouts'] and any(self.timed_out.values()) else 0
+        text = 'ok' if not level else (f'{refused} commands refused' if refused else 'commands timed out')
+        self.pub_diag.publish(cv.diagnostics_msg(self.plant.t, f'auvms/{self.get_name()}', c, text, level))
+
+    def on_shutdown(self):
+        if self.counters['steps']:
+            self.get_logger().info(
+                f'stopped at t = {self.plant.t:.3f} s: {self.counters["steps"]} control periods, '
+                f'{self.counters["refused_commands"]} commands refused, '
+                f'{self.counters["lockstep_waits"]} lockstep re-sends')
+
+
+def main(argv=None) -> int:
+    argv = list(sys.argv if argv is None else argv)
+    usage = usage_text('simulator', __doc__.strip().splitlines()[0], all_defaults(), all_docs(), TOPICS)
+    return run_node(SimulatorNode, argv, usage, 'simulator')
+
+
+if __name__ == '__main__':
+    sys.exit(main())
