@@ -1,0 +1,267 @@
+"""The recorder as a real node process, fed by a real publisher process (this file run as a script).
+
+Run as a script, this file is that publisher: `python test_recorder.py publish --count N --rate HZ` publishes
+N messages on each of a few topics, every message numbered (header.stamp.sec = index), then waits until every
+subscriber acknowledged them and prints DONE with the counts.
+"""
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+ROS_PREFIX = '/rec_test'
+# topic -> (type, publisher QoS as (reliability, durability, depth)); the latched one is published once.
+TOPICS = {
+    f'{ROS_PREFIX}/odom': ('nav_msgs/msg/Odometry', ('reliable', 'volatile', 10)),
+    f'{ROS_PREFIX}/joint_states': ('sensor_msgs/msg/JointState', ('reliable', 'volatile', 10)),
+    f'{ROS_PREFIX}/wrench': ('geometry_msgs/msg/WrenchStamped', ('best_effort', 'volatile', 10)),
+    '/clock': ('rosgraph_msgs/msg/Clock', ('reliable', 'volatile', 10)),
+}
+LATCHED = (f'{ROS_PREFIX}/trajectory', 'trajectory_msgs/msg/MultiDOFJointTrajectory')
+
+
+# --- the publisher process -------------------------------------------------------------------------------------
+
+def make_message(type_name, i):
+    """Message number i of a type: stamped with sec = i so that order and gaps can be read back."""
+    from auvms_sim.recorder_node import message_class
+    msg = message_class(type_name)()
+    if hasattr(msg, 'header'):
+        msg.header.stamp.sec = i
+        msg.header.stamp.nanosec = 1000 * i
+        msg.header.frame_id = 'world'
+    if type_name.endswith('Clock'):
+        msg.clock.sec = i
+    if type_name.endswith('Odometry'):
+        msg.pose.pose.position.x = 0.001 * i
+    if type_name.endswith('JointState'):
+        msg.name = ['joint1', 'joint2']
+        msg.position = [0.01 * i, -0.01 * i]
+    if type_name.endswith('WrenchStamped'):
+        msg.wrench.force.x = float(i)
+    return msg
+
+
+def publisher_main(argv):
+    import argparse
+
+    import rclpy
+    import rclpy.duration
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+    from auvms_sim.recorder_node import message_class
+    parser = argparse.ArgumentParser()
+    parser.add_argument('--count', type=int, default=400)
+    parser.add_argument('--rate', type=float, default=200.0)
+    parser.add_argument('--wait-for', nargs='*', default=list(TOPICS),
+                        help='topics that must have a subscriber before publishing starts')
+    args = parser.parse_args(argv)
+    rclpy.init()
+    node = rclpy.create_node('test_publisher')
+    pubs = {}
+    for topic, (typ, (rel, dur, depth)) in TOPICS.items():
+        qos = QoSProfile(depth=depth, reliability=ReliabilityPolicy[rel.upper()],
+                         durability=DurabilityPolicy[dur.upper()])
+        pubs[topic] = node.create_publisher(message_class(typ), topic, qos)
+    latched = node.create_publisher(
+        message_class(LATCHED[1]), LATCHED[0],
+        QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+    latched.publish(make_message(LATCHED[1], 7))
+    print('READY', flush=True)
+    deadline = time.monotonic() + 30
+    while any(pubs[t].get_subscription_count() < 1 for t in args.wait_for):
+        if time.monotonic() > deadline:
+            print('NO SUBSCRIBER', flush=True)
+            return 1
+        time.sleep(0.05)
+    print('MATCHED', flush=True)
+    sent = {t: 0 for t in pubs}
+    period = 1.0 / args.rate
+    start = time.monotonic()
+    for i in range(args.count):
+        for topic, pub in pubs.items():
+            pub.publish(make_message(TOPICS[topic][0], i))
+            sent[topic] += 1
+        if i % 50 == 49:
+            print(f'PUBLISHED {i + 1} {time.time_ns()}', flush=True)
+        delay = start + (i + 1) * period - time.monotonic()
+        if delay > 0:
+            time.sleep(delay)
+    for topic, pub in pubs.items():
+        if TOPICS[topic][1][0] == 'reliable':
+            pub.wait_for_all_acked(rclpy.duration.Duration(seconds=10))
+    print('DONE ' + json.dumps(sent), flush=True)
+    try:
+        while True:  # stay alive (the recorder may still be discovering); the test stops us
+            time.sleep(0.1)
+    except KeyboardInterrupt:
+        pass
+    node.destroy_node()
+    rclpy.try_shutdown()
+    return 0
+
+
+# --- tests ---------------------------------------------------------------------------------------------------
+
+pytestmark = pytest.mark.ros
+
+
+def _wait_line(proc, prefix, timeout=30.0):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        for line in proc.output()[0].splitlines():
+            if line.startswith(prefix):
+                return line
+        if not proc.running():
+            break
+        time.sleep(0.05)
+    raise AssertionError(f'{proc.name}: no {prefix!r} line within {timeout} s; stdout:\n{proc.output()[0]}'
+                         f'\nstderr:\n{proc.output()[1]}')
+
+
+def start_publisher(spawn, count, rate=200.0, name='publisher', wait_for=None):
+    argv = [sys.executable, __file__, 'publish', '--count', count, '--rate', rate]
+    if wait_for is not None:
+        argv += ['--wait-for', *wait_for]
+    proc = spawn(argv, name=name)
+    _wait_line(proc, 'READY')
+    return proc
+
+
+def start_recorder(spawn, output, *params, name='recorder'):
+    from auvms_control.rosenv import entry_point_argv
+    argv = entry_point_argv('auvms_sim.recorder_node:main', '--ros-args', '-p', f'output:={output}',
+                            '-p', 'discovery_period:=0.2', *params, prog='recorder')
+    return spawn(argv, name=name)
+
+
+def test_help_exits_without_ros():
+    from auvms_control.rosenv import entry_point_argv
+    out = subprocess.run(entry_point_argv('auvms_sim.recorder_node:main', '--help', prog='recorder'),
+                         capture_output=True, text=True, timeout=30, env={**os.environ, 'ROS_DOMAIN_ID': '0'})
+    assert out.returncode == 0 and 'usage: recorder' in out.stdout and 'max_chunk_age' in out.stdout
+
+
+def test_bad_parameter_is_refused_with_its_name(spawn, tmp_path):
+    proc = start_recorder(spawn, tmp_path / 'x.mcap', '-p', 'exclude_regex:=(unclosed')
+    assert proc.wait(timeout=30) == 2
+    assert 'exclude_regex: not a regular expression' in proc.output()[1]
+    assert not (tmp_path / 'x.mcap').exists()
+
+
+def test_records_every_message_and_finalizes_on_sigint(spawn, tmp_path):
+    from auvms_sim.bag import BagReader
+    n = 400  # per topic, at 200 Hz: 2 s
+    out = tmp_path / 'rec.mcap'
+    pub = start_publisher(spawn, n)  # the latched message is out before the recorder exists
+    rec = start_recorder(spawn, out)
+    done = json.loads(_wait_line(pub, 'DONE', timeout=60).split(' ', 1)[1])
+    assert done == {t: n for t in TOPICS}
+    rec.popen.send_signal(signal.SIGINT)
+    assert rec.wait(timeout=20) == 0
+    reader = BagReader(out)  # strict: a finalized file
+    topics = reader.topics
+    for topic, (typ, (rel, dur, _)) in TOPICS.items():
+        assert topics[topic].type == typ
+        if rel == 'reliable':
+            assert topics[topic].count == n, topic  # publisher count == recorded count
+        else:  # best effort may drop, even on loopback; the subscription matched it (best effort too)
+            assert topics[topic].count >= 0.9 * n, topic
+        (qos,) = topics[topic].qos_profiles  # one publisher: one entry, as it was offered
+        assert (qos['reliability'], qos['durability']) == (rel, dur)
+        assert topics[topic].type_hash.startswith('RIHS01_')
+    assert topics[LATCHED[0]].count == 1 and topics[LATCHED[0]].qos_profiles[0]['durability'] == \
+        'transient_local'
+    # In order and complete: the index each message carries is 0..n-1 on every topic.
+    seen = {}
+    last_log = 0
+    for m, d in reader.decoded_messages(list(TOPICS)):
+        stamp = d.clock if m.topic == '/clock' else d.header.stamp
+        seen.setdefault(m.topic, []).append(stamp.sec)
+        assert m.log_time_ns >= last_log
+        last_log = m.log_time_ns
+        if m.topic != '/clock':
+            assert m.publish_time_ns == stamp.sec * 10**9 + stamp.nanosec  # header stamp
+    for topic, (_, (rel, _, _)) in TOPICS.items():
+        if rel == 'reliable':
+            assert seen[topic] == list(range(n)), topic
+        else:
+            assert seen[topic] == sorted(set(seen[topic])), topic  # in order, no duplicates
+    # The counts are logged at exit.
+    err = rec.output()[1]
+    assert f'{ROS_PREFIX}/odom: {n}' in err and 'closed ' in err
+
+
+def test_sigterm_finalizes_too(spawn, tmp_path):
+    from auvms_sim.bag import BagReader
+    out = tmp_path / 'term'  # a rosbag2 directory this time
+    pub = start_publisher(spawn, 100, wait_for=[f'{ROS_PREFIX}/odom', '/clock'])
+    rec = start_recorder(spawn, out, '-p', f'topics:=["{ROS_PREFIX}/odom", "clock"]')
+    _wait_line(pub, 'DONE', timeout=60)
+    rec.popen.send_signal(signal.SIGTERM)
+    assert rec.wait(timeout=20) == 0
+    assert (out / 'metadata.yaml').is_file()
+    reader = BagReader(out)
+    assert {t: i.count for t, i in reader.topics.items()} == {f'{ROS_PREFIX}/odom': 100, '/clock': 100}
+
+
+def test_sigkill_leaves_complete_chunks_readable(spawn, tmp_path):
+    from auvms_sim.bag import BagError, BagReader, read_recoverable
+    out = tmp_path / 'killed.mcap'
+    chunk_size = 16 * 1024
+    # Size bound only (the age bound is set out of reach): what is lost is the open chunk, < chunk_size bytes.
+    pub = start_publisher(spawn, 3000)
+    rec = start_recorder(spawn, out, '-p', f'chunk_size:={chunk_size}', '-p', 'max_chunk_age:=3600.0')
+    _wait_line(pub, 'PUBLISHED 600', timeout=60)
+    kill_ns = time.time_ns()
+    rec.popen.send_signal(signal.SIGKILL)
+    rec.wait(timeout=10)
+    # Published before the kill, at least (the publisher prints its count with a wall time every 50 messages).
+    published = max(int(line.split()[1]) for line in pub.output()[0].splitlines()
+                    if line.startswith('PUBLISHED') and int(line.split()[2]) <= kill_ns)
+    with pytest.raises(BagError, match='truncated or not finalized'):
+        BagReader(out)
+    reader = read_recoverable(out)
+    assert reader.recovered and ('without a footer' in reader.error or 'is cut' in reader.error)
+    seq = {}
+    sizes = {}
+    for m, d in reader.decoded_messages(list(TOPICS)):
+        stamp = d.clock if m.topic == '/clock' else d.header.stamp
+        seq.setdefault(m.topic, []).append(stamp.sec)
+        sizes[m.topic] = len(m.data)
+    reliable = [t for t in TOPICS if TOPICS[t][1][0] == 'reliable']
+    for t in reliable:  # a gap-free prefix of what was published
+        assert seq[t] == list(range(len(seq[t])))
+    recovered = min(len(seq[t]) for t in reliable)
+    assert recovered >= 300
+    # What is missing at the end is at most the open chunk (< chunk_size bytes), plus what was still in flight
+    # when the kill came: up to 49 messages per topic published after the last count printed before the kill,
+    # and 0.25 s of 200 Hz on the way.
+    lost = sum(max(0, published - len(seq[t])) * (sizes[t] + 31) for t in reliable)
+    in_flight = (49 + 50) * sum(sizes[t] + 31 for t in reliable)
+    assert lost <= chunk_size + in_flight, (published, {t: len(s) for t, s in seq.items()})
+
+
+def test_sigkill_after_a_pause_loses_nothing(spawn, tmp_path):
+    """The age bound: max_chunk_age after the last message the open chunk is on disk too."""
+    from auvms_sim.bag import read_recoverable
+    out = tmp_path / 'paused.mcap'
+    pub = start_publisher(spawn, 200)
+    rec = start_recorder(spawn, out, '-p', 'max_chunk_age:=0.3')
+    _wait_line(pub, 'DONE', timeout=60)
+    time.sleep(1.5)  # > max_chunk_age + the 0.15 s poll period, with room for a loaded machine
+    rec.popen.send_signal(signal.SIGKILL)
+    rec.wait(timeout=10)
+    reader = read_recoverable(out)
+    assert reader.recovered
+    assert {t: reader.topics[t].count for t in TOPICS} == {t: 200 for t in TOPICS}
+
+
+if __name__ == '__main__':
+    if sys.argv[1:2] == ['publish']:
+        sys.exit(publisher_main(sys.argv[2:]))
+    sys.exit(f'usage: {sys.argv[0]} publish [--count N] [--rate HZ]')
