@@ -1,0 +1,326 @@
+"""The task-space controller of Londhe et al. (2015), eq. (10)-(11), made to work (SPEC §3). No rclpy.
+
+Blocks of the paper's Fig. 2, one name each:
+
+* model (``self.model``): the same ``AUVMSModel`` class as the plant, built from
+  ``plant.model.scaled(model_scale)`` (paper: 80 % of every inertial and hydrodynamic parameter); it knows no
+  friction, current, disturbance or actuator lag. Task-space model, mu = [x_t, y_t] (end effector, world):
+      M_mu = (J M^-1 J^T)^-1,   N_mu = M_mu (J M^-1 n - J_dot q_dot),   J_bar = M^-1 J^T M_mu.
+* state comparator: mu_tilde = mu_d - mu, its rate, and its integral (anti-windup: clamped to
+  +-integral_limit and not grown while the actuators saturate).
+* feed-forward control: mu_ddot_r = mu_ddot_d + 2 Gamma mu_tilde_dot + Gamma^2 mu_tilde.
+* PID control: chi = mu_tilde_dot + 2 Gamma mu_tilde + Gamma^2 int(mu_tilde) dt.
+* model-based control: tau_ct = M_mu (mu_ddot_r + Kc chi) - tau_dis_hat + N_mu            (eq. 10)
+* uncertainty estimator (``estimator.UncertaintyEstimator``; the derivation of the corrected
+  eta_dot = -Ko (tau_ct - N_mu + dM_mu/dt mu_dot + tau_dis_hat) - chi is in that module's docstring).
+  dM_mu/dt mu_dot is the directional derivative of M_mu(q) along q_dot (central difference of M_mu at
+  q +- h q_dot: exact to O(h^2), and it uses the measured rates, not a noisy difference in time).
+* null space (redundancy, SPEC §3): tau = J^T tau_ct + (I - J^T J_bar^T) tau_0 with
+      tau_0 = M a_0 + n,   a_0 = q_ddot_ref + K0 (q_ref - q) + D0 (q_dot_ref - q_dot),
+  q_ref = [mu_d - r(heading, posture), heading, posture]: the heading at ``reset``, an arm ``posture`` away from
+  the stretched-arm singularity, and the vehicle position r(.) behind mu_d that this posture needs (closed-form
+  forward kinematics), q_dot_ref = [mu_dot_d, 0, 0, 0], q_ddot_ref = [mu_ddot_d, 0, 0, 0]. So J q_ref ~ mu_d:
+  the reference agrees with the task and the projection leaves a_0 nearly whole (a reference on the joints
+  alone would mostly look like task motion and be projected away). In the model the closed loop is
+  q_ddot = J_bar (mu_ddot_cmd - J_dot q_dot) + (I - J_bar J) a_0: the task is untouched
+  (J_bar^T (I - J^T J_bar^T) = 0) and, near the reference, q_ddot ~ a_0, a PD that damps the vehicle.
+  The n in tau_0 matters: without it the uncompensated hull drag drags the null space (heading and arm drift).
+* actuator side (``allocation.ThrusterAllocation``): generalized tau -> body wrench [X, Y, N] = [R(psi)^T
+  tau_xy, tau_psi] -> thrusters by the weighted pseudo-inverse of B with saturation; joint torques clipped to
+  +-motors.max_torque. The force actually applied is mapped back, tau_ct_applied = J_bar^T tau_applied, for
+  the estimator (J_bar^T J^T = I and J_bar^T kills the null-space part).
+
+Variants (``variant``):
+* ``pid``: plain task-space PID, tau = J^T (Kp e + Ki int e + Kd e_dot), no model, no estimator.
+* ``paper_no_estimator``: eq. (10) with tau_dis_hat = 0.
+* ``paper``: eq. (10)-(11) with the corrected estimator, pure (no null-space term whatever ``nullspace``).
+* ``paper_nullspace`` (default): ``paper`` + the null-space term. The default because without it three of the
+  five degrees of freedom are left to drift: the constant yaw disturbance spins the vehicle and the arm
+  wanders towards singular postures.
+``nullspace`` (bool) adds the null-space term to ``pid`` and ``paper_no_estimator`` too (so that the baselines
+differ from the default only in the law) and can turn it off for ``paper_nullspace`` (then = ``paper``).
+
+Robustness: a non-finite or wrongly shaped input, or a numerical failure, holds the last safe output (zeros
+before the first one), leaves the internal state untouched and is counted in ``stats``.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from auvms_sim.actuators import thruster_matrix
+from auvms_sim.model import NQ, AUVMSModel
+from auvms_sim.params import (ParamError, PlantParams, _b, _f, _s, _v, from_dict, load_yaml, register)
+
+from .allocation import ThrusterAllocation
+from .estimator import FORMS, UncertaintyEstimator
+
+VARIANTS = ('pid', 'paper_no_estimator', 'paper', 'paper_nullspace')
+ESTIMATOR_VARIANTS = ('paper', 'paper_nullspace')
+GAIN_KEYS = ('gamma', 'kc', 'ko', 'pid_kp', 'pid_ki', 'pid_kd')
+
+
+@register
+@dataclass
+class ControllerParams:
+    """Section ``controller:`` of the scenario file. 2x2 gains: [a, b] = diag(a, b), or [a, b, c, d] row-major."""
+    variant: str = _s('paper_nullspace', VARIANTS, 'control law, see the module docstring')
+    rate: float = _f(200.0, 'pos', 'Hz, control rate (the output is held in between)')
+    model_scale: float = _f(0.8, 'pos', "controller's model = this x every inertial and hydrodynamic parameter")
+    gamma: list = _v([3.0, 3.0], None, None, 'Gamma, 1/s (SPD)')
+    kc: list = _v([10.0, 10.0], None, None, 'Kc, 1/s (SPD)')
+    ko: list = _v([20.0, 20.0], None, None, 'Ko, estimator bandwidth 1/s (SPD)')
+    pid_kp: list = _v([400.0, 400.0], None, None, 'pid variant: N/m (SPD)')
+    pid_ki: list = _v([400.0, 400.0], None, None, 'pid variant: N/(m s) (SPD)')
+    pid_kd: list = _v([100.0, 100.0], None, None, 'pid variant: N s/m (SPD)')
+    integral_limit: float = _f(0.05, 'pos', 'm s, anti-windup clamp of each component of int(mu_tilde)')
+    estimator: str = _s('corrected', FORMS, "eta_dot: corrected (SPEC §3); printed/no_mdot only to show why")
+    estimate_limit: float = _f(500.0, 'pos', 'N, |tau_dis_hat| is clamped to this')
+    initial_estimate: float = _f(5.0, 'nonneg', 'N, initial tau_dis_hat uniform in +-this (seeded)')
+    nullspace: bool = _b(True, 'null-space term (ignored by variant paper, which is the pure law)')
+    posture: list = _v([0.6, -1.2], 2, None, 'rad, arm posture held in the null space')
+    nullspace_stiffness: list = _v([4.0, 4.0, 4.0, 4.0, 4.0], 5, 'nonneg', '1/s^2 on x, y, psi, theta1, theta2')
+    nullspace_damping: list = _v([4.0, 4.0, 4.0, 4.0, 4.0], 5, 'nonneg', '1/s on x, y, psi, theta1, theta2')
+    allocation_weights: list = _v([1.0, 1.0, 1.0, 1.0], 4, 'pos', 'weights of the thrusters in the pseudo-inverse')
+    max_gap: float = _f(0.1, 'pos', 's, the longest gap between updates that is integrated (stale input)')
+
+    def check(self, prefix: str = '') -> None:
+        for key in GAIN_KEYS:
+            gain_matrix(getattr(self, key), prefix + key)
+
+    def gain(self, key: str) -> np.ndarray:
+        return gain_matrix(getattr(self, key), key)
+
+    @property
+    def has_estimator(self) -> bool:
+        return self.variant in ESTIMATOR_VARIANTS
+
+    @property
+    def uses_nullspace(self) -> bool:
+        return self.nullspace and self.variant != 'paper'
+
+
+def gain_matrix(values, key: str = 'gain') -> np.ndarray:
+    """2x2 gain from [a, b] (diagonal) or [a, b, c, d] (row-major); refused unless symmetric positive definite."""
+    v = np.asarray(values, float)
+    if v.shape == (2,):
+        K = np.diag(v)
+    elif v.shape == (4,):
+        K = v.reshape(2, 2)
+    else:
+        raise ParamError(key, f'expected 2 values (diagonal) or 4 (2x2 row-major), got {v.size}')
+    if not np.isfinite(K).all():
+        raise ParamError(key, 'must be finite')
+    if abs(K[0, 1] - K[1, 0]) > 1e-9 * max(1.0, np.abs(K).max()):
+        raise ParamError(key, f'must be symmetric, got off-diagonal {K[0, 1]} and {K[1, 0]}')
+    K = 0.5 * (K + K.T)
+    eig = np.linalg.eigvalsh(K)
+    if eig.min() <= 0:
+        raise ParamError(key, f'must be positive definite, smallest eigenvalue {eig.min():g}')
+    return K
+
+
+def controller_params(data: dict | str | None = None, require_all: bool = True) -> ControllerParams:
+    """ControllerParams from a scenario file name/path (default auvms.yaml) or a loaded scenario dict."""
+    if data is None or isinstance(data, str):
+        data = load_yaml(data)
+    if require_all and 'controller' not in data:
+        raise ParamError('controller', 'missing section')
+    return from_dict(ControllerParams, data.get('controller'), 'controller.', require_all)
+
+
+@dataclass
+class ControlOutput:
+    """One control update. Forces in N, torques in N m; task quantities in the world frame."""
+    thrusters: np.ndarray = field(default_factory=lambda: np.zeros(4))      # saturated thruster forces
+    joint_torques: np.ndarray = field(default_factory=lambda: np.zeros(2))  # saturated joint torques
+    body_wrench: np.ndarray = field(default_factory=lambda: np.zeros(3))    # [X, Y, N] asked, before allocation
+    applied_wrench: np.ndarray = field(default_factory=lambda: np.zeros(3))  # B @ thrusters
+    tau_ct: np.ndarray = field(default_factory=lambda: np.zeros(2))         # task force of the law
+    tau_ct_applied: np.ndarray = field(default_factory=lambda: np.zeros(2))  # J_bar^T tau_applied
+    tau_dis_hat: np.ndarray = field(default_factory=lambda: np.zeros(2))    # estimate (zeros without)
+    error: np.ndarray = field(default_factory=lambda: np.zeros(2))          # mu_d - mu (measured)
+    mu: np.ndarray = field(default_factory=lambda: np.zeros(2))             # measured end effector
+    saturated: bool = False  # a thruster or a joint torque hit its limit
+    held: bool = False       # the input was refused and the last safe output repeated
+
+
+def control_norm(applied_wrench, joint_torques) -> np.ndarray:
+    """|tau| of the paper's Fig. 6(a): norm of [X, Y, N, tau_1, tau_2] (applied; rows for a series)."""
+    return np.linalg.norm(np.concatenate([np.atleast_2d(applied_wrench), np.atleast_2d(joint_torques)], axis=-1),
+                          axis=-1)
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+class TaskSpaceController:
+    """The controller core. ``reset`` then ``update`` at ``params.rate``; see the module docstring."""
+
+    MDOT_STEP = 1e-4  # s: q +- h q_dot for dM_mu/dt
+
+    def __init__(self, params: ControllerParams, plant: PlantParams):
+        params.check('controller.')
+        self.params = params
+        self.model = AUVMSModel(plant.model.scaled(params.model_scale))
+        self.period = 1.0 / params.rate
+        self.allocation = ThrusterAllocation(thruster_matrix(plant.thrusters), plant.thrusters.max_force,
+                                             params.allocation_weights)
+        self.max_torque = plant.motors.max_torque
+        self.Gamma = params.gain('gamma')
+        self.Gamma2 = self.Gamma @ self.Gamma
+        self.Kc = params.gain('kc')
+        self.Kp, self.Ki, self.Kd = (params.gain(k) for k in ('pid_kp', 'pid_ki', 'pid_kd'))
+        self.estimator = UncertaintyEstimator(params.gain('ko'), params.estimator, params.estimate_limit)
+        self.K0 = np.array(params.nullspace_stiffness, float)
+        self.D0 = np.array(params.nullspace_damping, float)
+        self.stats = {'updates': 0, 'held': 0, 'nonfinite_input': 0, 'bad_shape': 0, 'numerical_failure': 0,
+                      'saturated': 0}
+        self.last_reason = None
+        self.reset(np.array(plant.initial.q, float), plant.simulation.seed)
+
+    def reset(self, q, seed: int = 0) -> None:
+        """Zero the integrators, hold the heading of ``q``, draw the random initial disturbance estimate."""
+        q = np.asarray(q, float)
+        self.heading = float(q[2]) if q.shape == (NQ,) and np.isfinite(q[2]) else 0.0
+        rng = np.random.default_rng(seed)
+        a = self.params.initial_estimate
+        self.estimator.reset(rng.uniform(-a, a, 2) if self.params.has_estimator else np.zeros(2))
+        self.integral = np.zeros(2)
+        self.t_prev = None
+        self.last = ControlOutput()
+        self.last.held = True
+
+    # --- model ------------------------------------------------------------------------------------------------
+    def _task_inertia(self, q):
+        """(M, J, M^-1 J^T, M_mu) at q."""
+        M = self.model.mass_matrix(q)
+        _, J, _ = self.model.task_kinematics(q, np.zeros(NQ))
+        X = np.linalg.solve(M, J.T)
+        return M, J, X, np.linalg.inv(J @ X)
+
+    def task_model(self, q, qd):
+        """Everything the law needs from the model at (q, q_dot)."""
+        m = self.model
+        M = m.mass_matrix(q)
+        n = m.bias(q, qd)
+        mu, J, jdqd = m.task_kinematics(q, qd)
+        X = np.linalg.solve(M, J.T)              # M^-1 J^T
+        M_mu = np.linalg.inv(J @ X)
+        M_mu = 0.5 * (M_mu + M_mu.T)
+        N_mu = M_mu @ (X.T @ n - jdqd)
+        J_bar = X @ M_mu                         # dynamically consistent generalized inverse (5x2)
+        h = self.MDOT_STEP
+        Mp = self._task_inertia(q + h * qd)[3]
+        Mm = self._task_inertia(q - h * qd)[3]
+        Mdot = (Mp - Mm) / (2.0 * h)
+        return dict(M=M, n=n, J=J, mu=mu, mu_dot=J @ qd, M_mu=M_mu, N_mu=N_mu, J_bar=J_bar, Mdot=Mdot)
+
+    # --- the law ----------------------------------------------------------------------------------------------
+    def update(self, t, q, qd, mu_d, mud_d, mudd_d) -> ControlOutput:
+        """One control step at time t from the measured q, q_dot and the desired mu_d, mu_dot_d, mu_ddot_d."""
+        self.stats['updates'] += 1
+        try:
+            t = float(t)
+            arrays = [np.asarray(x, float) for x in (q, qd, mu_d, mud_d, mudd_d)]
+        except (TypeError, ValueError):
+            return self._hold('bad_shape', 'inputs are not numbers')
+        shapes = [(NQ,), (NQ,), (2,), (2,), (2,)]
+        if any(a.shape != s for a, s in zip(arrays, shapes)):
+            return self._hold('bad_shape', f'input shapes {[a.shape for a in arrays]}, expected {shapes}')
+        if not math.isfinite(t) or not all(np.isfinite(a).all() for a in arrays):
+            return self._hold('nonfinite_input', 'non-finite input')
+        q, qd, mu_d, mud_d, mudd_d = arrays
+        est = self.estimator
+        saved = (est.eta, est.eta_dot, est.tau_hat)  # restored if this update fails
+        try:
+            with np.errstate(over='raise', invalid='raise', divide='raise'):
+                out, commit = self._compute(t, q, qd, mu_d, mud_d, mudd_d)
+            values = [out.thrusters, out.joint_torques, out.body_wrench, out.tau_ct, out.tau_dis_hat]
+            if not all(np.isfinite(v).all() for v in values):
+                raise FloatingPointError('non-finite output')
+        except (np.linalg.LinAlgError, FloatingPointError, ValueError) as exc:
+            est.eta, est.eta_dot, est.tau_hat = saved
+            return self._hold('numerical_failure', f'{type(exc).__name__}: {exc}')
+        commit()
+        if out.saturated:
+            self.stats['saturated'] += 1
+        self.last = out
+        return out
+
+    def _hold(self, counter: str, reason: str) -> ControlOutput:
+        self.stats[counter] += 1
+        self.stats['held'] += 1
+        self.last_reason = reason
+        held = ControlOutput(**{k: (np.copy(v) if isinstance(v, np.ndarray) else v)
+                                for k, v in vars(self.last).items()})
+        held.held = True
+        return held
+
+    def _compute(self, t, q, qd, mu_d, mud_d, mudd_d):
+        """The law: returns the output and a function that commits the integral and the time (the estimator is
+        advanced here; ``update`` restores it if the output is refused)."""
+        p = self.params
+        dt = 0.0 if self.t_prev is None else min(max(t - self.t_prev, 0.0), p.max_gap)
+        tm = self.task_model(q, qd)
+        mu, mu_dot, M_mu, J, J_bar = tm['mu'], tm['mu_dot'], tm['M_mu'], tm['J'], tm['J_bar']
+
+        # State comparator; the integral is not grown while the last output saturated (anti-windup).
+        e = mu_d - mu
+        e_dot = mud_d - mu_dot
+        step = dt * e
+        if self.last.saturated:
+            step = np.where(step * self.integral > 0, 0.0, step)
+        integral = np.clip(self.integral + step, -p.integral_limit, p.integral_limit)
+
+        # Estimator: advance eta over the time the last output was held, then read the estimate.
+        est = self.estimator
+        est.advance(dt)
+        use_est = p.has_estimator
+        tau_hat = est.estimate(M_mu, mu_dot) if use_est else np.zeros(2)
+
+        chi = e_dot + 2.0 * self.Gamma @ e + self.Gamma2 @ integral
+        if p.variant == 'pid':
+            tau_ct = self.Kp @ e + self.Ki @ integral + self.Kd @ e_dot
+        else:
+            mudd_r = mudd_d + 2.0 * self.Gamma @ e_dot + self.Gamma2 @ e
+            tau_ct = M_mu @ (mudd_r + self.Kc @ chi) - tau_hat + tm['N_mu']
+
+        tau = J.T @ tau_ct
+        if p.uses_nullspace:
+            # Reference configuration: heading and posture held, the vehicle where that posture puts the end
+            # effector on mu_d (so J q_ref ~ mu_d: the reference agrees with the task and the projection keeps it).
+            q_ref = np.array([0.0, 0.0, self.heading, *p.posture])
+            q_ref[:2] = mu_d - self.model.end_effector(q_ref)  # vehicle origin -> end effector at that posture
+            dq = q_ref - q
+            dq[2] = _wrap(dq[2])
+            qd_ref = np.array([mud_d[0], mud_d[1], 0.0, 0.0, 0.0])
+            qdd_ref = np.array([mudd_d[0], mudd_d[1], 0.0, 0.0, 0.0])
+            a_0 = qdd_ref + self.K0 * dq + self.D0 * (qd_ref - qd)
+            tau_0 = tm['M'] @ a_0 + tm['n']
+            tau = tau + tau_0 - J.T @ (J_bar.T @ tau_0)
+
+        # Actuator side: generalized force -> body wrench -> thrusters; joint torques clipped.
+        c, s = math.cos(q[2]), math.sin(q[2])
+        wrench = np.array([c * tau[0] + s * tau[1], -s * tau[0] + c * tau[1], tau[2]])
+        f, sat_f = self.allocation.allocate(wrench)
+        tj = np.clip(tau[3:], -self.max_torque, self.max_torque)
+        sat = sat_f or bool(np.any(np.abs(tau[3:]) > self.max_torque))
+        applied = self.allocation.B @ f
+        tau_applied = self.model.generalized_input(q, applied, tj)
+        tau_ct_applied = J_bar.T @ tau_applied
+        if use_est:
+            est.update_rate(tau_ct_applied, tm['N_mu'], tm['Mdot'] @ mu_dot, chi)
+
+        out = ControlOutput(thrusters=f, joint_torques=tj, body_wrench=wrench, applied_wrench=applied,
+                            tau_ct=tau_ct, tau_ct_applied=tau_ct_applied, tau_dis_hat=tau_hat.copy(), error=e,
+                            mu=mu, saturated=sat, held=False)
+
+        def commit():
+            self.integral = integral
+            self.t_prev = t
+
+        return out, commit

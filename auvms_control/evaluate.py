@@ -1,0 +1,220 @@
+"""`auvms evaluate`: the plant and every controller variant in closed loop without ROS, and the tracking figures.
+
+    auvms evaluate [--scenario FILE] [--duration S] [--seed N] [--json FILE] [--variants V ...]
+
+The loop (``run_closed_loop``) is what the ROS lockstep demo does without the transport: the controller at
+``controller.rate`` on the measured (noisy, lagged) state, its output held (ZOH) over the plant steps in between
+(plant at ``simulation.dt``, 1 kHz), the desired motion from ``trajectory.Trajectory`` started at the true
+initial end-effector position.
+
+Figures (``tracking_metrics``, shared with the report and the ROS demo, which compute them from recorded series):
+* rms_error_m, max_error_m: the norm of the true task error mu_d - mu (ground truth, not the noisy
+  measurement) after t = 10 s;
+* convergence_time_s: the time after which that norm stays below 1 cm (None: it never does);
+* max_control_norm: max |[X, Y, N, tau_1, tau_2]| of the applied inputs (paper Fig. 6a);
+* disturbance_estimate_error (estimator variants): RMS over t > 10 s of |tau_dis_hat - tau_dis| / RMS |tau_dis|.
+  tau_dis is the lumped task-space disturbance the estimator tracks, everything the controller's model lacks:
+  tau_dis = M_mu_hat mu_ddot + N_mu_hat - tau_ct_applied, evaluated NOISE-FREE on the true state (the true
+  mu_ddot from the plant with its actual, lagged actuator forces; the controller's model M_mu_hat, N_mu_hat,
+  J_bar at the true q, q_dot; tau_ct_applied = J_bar^T tau of the saturated commands). The estimate itself
+  comes from the noisy measurements, as in the loop.
+"""
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+
+import numpy as np
+
+from auvms_sim.params import ParamError, load_yaml, plant_params
+from auvms_sim.plant import Plant
+
+from .cli import UserError
+from .controller import VARIANTS, TaskSpaceController, control_norm, controller_params
+from .trajectory import Trajectory, trajectory_params
+
+SETTLE_TIME = 10.0        # s: the figures after the initial transient
+CONVERGENCE_BOUND = 0.01  # m
+
+
+def tracking_metrics(t, error, control_norm, tau_dis_hat=None, tau_dis=None, settle_time: float = SETTLE_TIME,
+                     bound: float = CONVERGENCE_BOUND) -> dict:
+    """The tracking figures from time series (see the module docstring).
+
+    t: (N,) s; error: (N, 2) task errors or (N,) their norms, m; control_norm: (N,) |tau|; tau_dis_hat,
+    tau_dis: (N, 2) estimate and truth (both or neither). Values are plain floats (None where undefined), so
+    the dict is JSON-ready.
+    """
+    t = np.asarray(t, float)
+    err = np.asarray(error, float)
+    en = np.linalg.norm(err, axis=1) if err.ndim == 2 else np.abs(err)
+    late = t > settle_time
+    out = {
+        'rms_error_m': float(np.sqrt(np.mean(en[late] ** 2))) if late.any() else None,
+        'max_error_m': float(en[late].max()) if late.any() else None,
+        'convergence_time_s': None,
+        'max_control_norm': float(np.max(control_norm)) if len(control_norm) else None,
+    }
+    above = np.nonzero(~(en < bound))[0]  # NaN counts as above
+    if len(above) == 0:
+        out['convergence_time_s'] = float(t[0]) if len(t) else None
+    elif above[-1] + 1 < len(t):
+        out['convergence_time_s'] = float(t[above[-1] + 1])
+    if tau_dis_hat is not None and tau_dis is not None:
+        est, true = np.asarray(tau_dis_hat, float), np.asarray(tau_dis, float)
+        out['disturbance_estimate_error'] = None
+        out['disturbance_rms_n'] = None
+        if late.any():
+            ref = float(np.sqrt(np.mean(np.sum(true[late] ** 2, axis=1))))
+            miss = float(np.sqrt(np.mean(np.sum((est[late] - true[late]) ** 2, axis=1))))
+            out['disturbance_rms_n'] = ref
+            out['disturbance_estimate_error'] = miss / ref if ref > 1e-9 else None
+    return out
+
+
+def lumped_disturbance(ctrl: TaskSpaceController, plant: Plant, thrust_cmd, torque_cmd) -> np.ndarray:
+    """tau_dis = M_mu_hat mu_ddot + N_mu_hat - J_bar^T tau_cmd at the plant's true state (noise-free)."""
+    s = plant.state
+    truth = plant.model
+    tau_actual = truth.generalized_input(s.q, plant.B @ s.thrust, s.joint_torque)
+    qdd = truth.forward_dynamics(s.q, s.qd, tau_actual)
+    m = ctrl.model
+    M = m.mass_matrix(s.q)
+    _, J, jdqd = m.task_kinematics(s.q, s.qd)
+    X = np.linalg.solve(M, J.T)
+    M_mu = np.linalg.inv(J @ X)
+    N_mu = M_mu @ (X.T @ m.bias(s.q, s.qd) - jdqd)
+    tau_cmd = m.generalized_input(s.q, ctrl.allocation.B @ thrust_cmd, torque_cmd)
+    tau_ct_applied = M_mu @ (X.T @ tau_cmd)  # J_bar^T tau
+    return M_mu @ (J @ qdd + jdqd) + N_mu - tau_ct_applied
+
+
+def _scenario(scenario):
+    try:
+        return scenario if isinstance(scenario, dict) else load_yaml(scenario)
+    except ParamError as exc:
+        raise UserError(str(exc)) from None
+
+
+def run_closed_loop(scenario='auvms.yaml', variant: str | None = None, duration: float | None = None,
+                    seed: int | None = None, controller_overrides: dict | None = None) -> dict:
+    """Plant + controller + trajectory in closed loop; returns the time series and their ``metrics``.
+
+    scenario: a file name/path (``ideal``, ``config/auvms.yaml``) or a loaded scenario dict. variant: overrides
+    ``controller.variant``. duration: s (default: the trajectory's, 60 s). seed: sensor noise and the random
+    initial estimate (default ``simulation.seed``). controller_overrides: ``controller:`` keys to replace.
+    Series (one row per control update, at its time t): t, mu_d, mu (true), error (true), error_measured,
+    control_norm, thrusters, joint_torques, tau_dis_hat, tau_dis (estimator variants), q (true).
+    """
+    data = _scenario(scenario)
+    try:
+        pp = plant_params(data)
+        cdata = dict(data.get('controller') or {})
+        cdata.update(controller_overrides or {})
+        if variant is not None:
+            cdata['variant'] = variant
+        cp = controller_params({**data, 'controller': cdata})
+        tp = trajectory_params(data)
+    except ParamError as exc:
+        raise UserError(str(exc)) from None
+    seed = pp.simulation.seed if seed is None else int(seed)
+    if duration is None:
+        d = tp.circle_duration()
+        duration = d if math.isfinite(d) else 60.0
+    plant = Plant(pp)
+    meas = plant.reset(seed=seed)
+    ctrl = TaskSpaceController(cp, pp)
+    ctrl.reset(meas.q, seed)
+    sub = max(1, round(1.0 / (cp.rate * plant.dt)))  # plant steps per control period
+    n = int(math.floor(duration / (sub * plant.dt) + 1e-9)) + 1
+    traj = Trajectory(tp, plant.model.end_effector(plant.state.q))
+    times = np.arange(n) * sub * plant.dt
+    mu_d, mud_d, mudd_d = traj.sample_many(times)
+    est = cp.has_estimator
+    S = {k: np.zeros((n, w)) for k, w in (('mu', 2), ('error', 2), ('error_measured', 2), ('thrusters', 4),
+                                          ('joint_torques', 2), ('tau_dis_hat', 2), ('tau_dis', 2), ('q', 5))}
+    S['control_norm'] = np.zeros(n)
+    wall = time.perf_counter()
+    for k in range(n):
+        out = ctrl.update(meas.t, meas.q, meas.qd, mu_d[k], mud_d[k], mudd_d[k])
+        mu = plant.model.end_effector(plant.state.q)
+        S['mu'][k], S['error'][k], S['error_measured'][k] = mu, mu_d[k] - mu, out.error
+        S['thrusters'][k], S['joint_torques'][k], S['tau_dis_hat'][k] = out.thrusters, out.joint_torques, \
+            out.tau_dis_hat
+        S['control_norm'][k] = control_norm(out.applied_wrench, out.joint_torques)[0]
+        S['q'][k] = plant.state.q
+        if est:
+            S['tau_dis'][k] = lumped_disturbance(ctrl, plant, out.thrusters, out.joint_torques)
+        if k + 1 < n:
+            meas, _ = plant.advance(out.thrusters, out.joint_torques, sub)
+    wall = time.perf_counter() - wall
+    metrics = tracking_metrics(times, S['error'], S['control_norm'], S['tau_dis_hat'] if est else None,
+                               S['tau_dis'] if est else None)
+    metrics.update({'duration_s': float(times[-1]), 'seed': seed, 'rate_hz': cp.rate,
+                    'held_outputs': ctrl.stats['held'], 'saturated_updates': ctrl.stats['saturated'],
+                    'real_time_factor': float(times[-1] / wall) if wall > 0 else None})
+    if est:
+        metrics['disturbance_reference'] = 'noise-free (true state)'
+    if not est:
+        S.pop('tau_dis')
+    return {'t': times, 'mu_d': mu_d, **S, 'metrics': metrics, 'variant': cp.variant, 'params': cp}
+
+
+# --- command line ---------------------------------------------------------------------------------------------
+
+def add_arguments(parser) -> None:
+    parser.add_argument('--scenario', default='auvms.yaml',
+                        help='scenario file (path, or a name in config/: auvms, ideal); default auvms.yaml')
+    parser.add_argument('--duration', type=float, default=None, help="seconds (default: the trajectory's, 60)")
+    parser.add_argument('--seed', type=int, default=None, help='noise and initial-estimate seed '
+                                                               '(default simulation.seed)')
+    parser.add_argument('--json', metavar='FILE', default=None, help='write {variant: metrics} to FILE')
+    parser.add_argument('--variants', nargs='+', default=list(VARIANTS), metavar='V',
+                        help=f'variants to run (default all: {" ".join(VARIANTS)})')
+
+
+def _fmt(v, scale=1.0, spec='.2f'):
+    return '-' if v is None else format(v * scale, spec)
+
+
+def format_table(results: dict) -> str:
+    rows = [('variant', 'rms mm', 'max mm', 'conv s', 'max |tau|', 'dist err %')]
+    for name, m in results.items():
+        rows.append((name, _fmt(m['rms_error_m'], 1e3, '.3f'), _fmt(m['max_error_m'], 1e3, '.3f'),
+                     _fmt(m['convergence_time_s']), _fmt(m['max_control_norm'], 1.0, '.1f'),
+                     _fmt(m.get('disturbance_estimate_error'), 100.0, '.1f')))
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
+    lines = ['  '.join(c.ljust(w) if i == 0 else c.rjust(w) for i, (c, w) in enumerate(zip(r, widths)))
+             for r in rows]
+    lines.insert(1, '  '.join('-' * w for w in widths))
+    return '\n'.join(lines)
+
+
+def run(args) -> int:
+    if args.duration is not None and not (args.duration > 0 and math.isfinite(args.duration)):
+        raise UserError(f'--duration must be a positive number of seconds, got {args.duration}')
+    unknown = [v for v in args.variants if v not in VARIANTS]
+    if unknown:
+        raise UserError(f'unknown variant {unknown[0]!r} (known: {", ".join(VARIANTS)})')
+    data = _scenario(args.scenario)
+    results = {}
+    for v in args.variants:
+        print(f'auvms evaluate: {v} ...', file=sys.stderr, flush=True)
+        r = run_closed_loop(data, v, args.duration, args.seed)
+        results[v] = r['metrics']
+        m = r['metrics']
+        print(f'auvms evaluate: {v}: rms {_fmt(m["rms_error_m"], 1e3, ".3f")} mm '
+              f'({m["real_time_factor"]:.1f}x real time)', file=sys.stderr, flush=True)
+    print(format_table(results))
+    if any('disturbance_estimate_error' in m for m in results.values()):
+        print('dist err: tau_dis from the true (noise-free) state; the estimate from the noisy measurements')
+    if args.json:
+        try:
+            with open(args.json, 'w', encoding='utf-8') as fh:
+                json.dump(results, fh, indent=2)
+                fh.write('\n')
+        except OSError as exc:
+            raise UserError(f'cannot write {args.json}: {exc.strerror}') from None
+    return 0
