@@ -289,66 +289,6 @@ def cholesky_solve(M, b):
 
 
 @njit
-def state_derivative(x, u_thr, u_tq, P, B, T_thr, T_mot, dx):
-    """d/dt of the plant state x = [q (5), q_dot (5), thrust (4), joint torque (2)].
-
-    The actuators follow their (already saturated) commands with first-order lag; a zero time constant means
-    the actuator output is the command itself (its state derivative is then unused).
-    """
-    q = x[0:5]
-    qd = x[5:10]
-    thrust = np.empty(4)
-    torque = np.empty(2)
-    for i in range(4):
-        thrust[i] = x[10 + i] if T_thr > 0.0 else u_thr[i]
-        dx[10 + i] = (u_thr[i] - x[10 + i]) / T_thr if T_thr > 0.0 else 0.0
-    for i in range(2):
-        torque[i] = x[14 + i] if T_mot > 0.0 else u_tq[i]
-        dx[14 + i] = (u_tq[i] - x[14 + i]) / T_mot if T_mot > 0.0 else 0.0
-    wrench = np.zeros(3)
-    for r in range(3):
-        for i in range(4):
-            wrench[r] += B[r, i] * thrust[i]
-    tau = np.empty(5)
-    generalized_force(q, wrench, torque, P, tau)
-    qdd = np.empty(5)
-    forward_dynamics(q, qd, tau, P, qdd)
-    for i in range(5):
-        dx[i] = qd[i]
-        dx[5 + i] = qdd[i]
-
-
-@njit
-def rk4_steps(x, u_thr, u_tq, dt, n_steps, P, B, T_thr, T_mot):
-    """Advance x in place by n_steps classical RK4 steps of dt with the commands held (zero-order hold)."""
-    nx = x.shape[0]
-    k1 = np.empty(nx)
-    k2 = np.empty(nx)
-    k3 = np.empty(nx)
-    k4 = np.empty(nx)
-    xt = np.empty(nx)
-    for _ in range(n_steps):
-        state_derivative(x, u_thr, u_tq, P, B, T_thr, T_mot, k1)
-        for i in range(nx):
-            xt[i] = x[i] + 0.5 * dt * k1[i]
-        state_derivative(xt, u_thr, u_tq, P, B, T_thr, T_mot, k2)
-        for i in range(nx):
-            xt[i] = x[i] + 0.5 * dt * k2[i]
-        state_derivative(xt, u_thr, u_tq, P, B, T_thr, T_mot, k3)
-        for i in range(nx):
-            xt[i] = x[i] + dt * k3[i]
-        state_derivative(xt, u_thr, u_tq, P, B, T_thr, T_mot, k4)
-        for i in range(nx):
-            x[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
-        if T_thr <= 0.0:
-            for i in range(4):
-                x[10 + i] = u_thr[i]
-        if T_mot <= 0.0:
-            for i in range(2):
-                x[14 + i] = u_tq[i]
-
-
-@njit
 def task_kinematics(q, qd, P, mu, J, jdqd):
     """End effector mu = p + R b + L1 u1 + L2 u2, its Jacobian J (2x5) and J_dot q_dot."""
     psi = q[2]
@@ -370,3 +310,119 @@ def task_kinematics(q, qd, P, mu, J, jdqd):
     w0, w1, w2 = qd[2], qd[2] + qd[3], qd[2] + qd[3] + qd[4]
     jdqd[0] = -w0 * w0 * rbx - L1 * w1 * w1 * c1 - L2 * w2 * w2 * c2
     jdqd[1] = -w0 * w0 * rby - L1 * w1 * w1 * s1 - L2 * w2 * w2 * s2
+
+
+@njit
+def _accel_power(q, qd, f, tj, P, B, qdd):
+    """q_ddot for thrust f and joint torque tj, and the input power tau . q_dot (disturbance excluded)."""
+    wrench = np.zeros(3)
+    for r in range(3):
+        for i in range(4):
+            wrench[r] += B[r, i] * f[i]
+    c, s = np.cos(q[2]), np.sin(q[2])
+    tau = np.empty(5)
+    tau[0] = c * wrench[0] - s * wrench[1]
+    tau[1] = s * wrench[0] + c * wrench[1]
+    tau[2] = wrench[2]
+    tau[3] = tj[0]
+    tau[4] = tj[1]
+    power = 0.0
+    for i in range(5):
+        power += tau[i] * qd[i]
+    dX, dY = P[P_D0], P[P_D1]
+    tau[0] += c * dX - s * dY
+    tau[1] += s * dX + c * dY
+    tau[2] += P[P_D2]
+    tau[3] += P[P_D3]
+    tau[4] += P[P_D4]
+    forward_dynamics(q, qd, tau, P, qdd)
+    return power
+
+
+@njit
+def plant_steps(y, thr, mot, f_cmd, j_cmd, thr_decay, mot_decay, dt, n_steps, P, B,
+                zf, lag, std, noise, work, z_out):
+    """The plant's hot loop: n_steps of RK4 on y = [q, q_dot] with exactly discretized actuators and sensors.
+
+    Mirrors ``Plant._step_reference`` operation for operation (actuator profile at the RK4 stage times, input
+    work accumulated in the same RK4, sensor lag + the pre-drawn noise rows ``noise[k]``). Updates y, thr, mot,
+    zf, work[0] and z_out (the last measurement vector) in place. Returns the number of steps done: fewer than
+    n_steps only if a step went non-finite, in which case the state is left at the last good step.
+    """
+    f0 = np.empty(4)
+    fm = np.empty(4)
+    f1 = np.empty(4)
+    j0 = np.empty(2)
+    jm = np.empty(2)
+    j1 = np.empty(2)
+    a1 = np.empty(5)
+    a2 = np.empty(5)
+    a3 = np.empty(5)
+    a4 = np.empty(5)
+    qs = np.empty(5)
+    vs = np.empty(5)
+    v1 = np.empty(5)
+    v2 = np.empty(5)
+    v3 = np.empty(5)
+    qn = np.empty(5)
+    vn = np.empty(5)
+    h = dt
+    h2 = 0.5 * h
+    h6 = h / 6.0
+    for k in range(n_steps):
+        for i in range(4):
+            d = thr[i] - f_cmd[i]
+            f0[i] = f_cmd[i] + d * thr_decay[0]
+            fm[i] = f_cmd[i] + d * thr_decay[1]
+            f1[i] = f_cmd[i] + d * thr_decay[2]
+        for i in range(2):
+            d = mot[i] - j_cmd[i]
+            j0[i] = j_cmd[i] + d * mot_decay[0]
+            jm[i] = j_cmd[i] + d * mot_decay[1]
+            j1[i] = j_cmd[i] + d * mot_decay[2]
+        q0 = y[0:5]
+        v0 = y[5:10]
+        p1 = _accel_power(q0, v0, f0, j0, P, B, a1)
+        for i in range(5):
+            qs[i] = q0[i] + h2 * v0[i]
+            v1[i] = v0[i] + h2 * a1[i]
+        p2 = _accel_power(qs, v1, fm, jm, P, B, a2)
+        for i in range(5):
+            qs[i] = q0[i] + h2 * v1[i]
+            v2[i] = v0[i] + h2 * a2[i]
+        p3 = _accel_power(qs, v2, fm, jm, P, B, a3)
+        for i in range(5):
+            qs[i] = q0[i] + h * v2[i]
+            v3[i] = v0[i] + h * a3[i]
+        p4 = _accel_power(qs, v3, f1, j1, P, B, a4)
+        finite = True
+        for i in range(5):
+            qn[i] = q0[i] + h6 * (v0[i] + 2.0 * (v1[i] + v2[i]) + v3[i])
+            vn[i] = v0[i] + h6 * (a1[i] + 2.0 * (a2[i] + a3[i]) + a4[i])
+            if not (np.isfinite(qn[i]) and np.isfinite(vn[i])):
+                finite = False
+        wn = work[0] + h6 * (p1 + 2.0 * (p2 + p3) + p4)
+        if not (finite and np.isfinite(wn)):
+            return k
+        for i in range(5):
+            y[i] = qn[i]
+            y[5 + i] = vn[i]
+        for i in range(4):
+            thr[i] = f1[i]
+        for i in range(2):
+            mot[i] = j1[i]
+        work[0] = wn
+        # sensors: z_true = [q, u, v, r, theta_dot], lag, noise
+        c, s = np.cos(qn[2]), np.sin(qn[2])
+        for i in range(5):
+            zf[i] = qn[i] + (zf[i] - qn[i]) * lag
+        zu = c * vn[0] + s * vn[1]
+        zv = -s * vn[0] + c * vn[1]
+        zf[5] = zu + (zf[5] - zu) * lag
+        zf[6] = zv + (zf[6] - zv) * lag
+        zf[7] = vn[2] + (zf[7] - vn[2]) * lag
+        zf[8] = vn[3] + (zf[8] - vn[3]) * lag
+        zf[9] = vn[4] + (zf[9] - vn[4]) * lag
+        for i in range(10):
+            z_out[i] = zf[i] + std[i] * noise[k, i]
+    return n_steps

@@ -272,6 +272,8 @@ class InitialState:
 class SimulationParams:
     dt: float = _f(0.001, 'pos', 's, fixed integration step (1 kHz)')
     seed: int = _i(1, 'nonneg', 'seeds sensor noise and the estimator initial state')
+    backend: str = _s('fast', ('fast', 'reference'),
+                      'plant step: compiled kernel (fast) or Pinocchio/NumPy (reference, the definition)')
 
 
 @dataclass

@@ -17,6 +17,10 @@
   ``Plant.state`` (and ``Plant.truth()`` in the same format as a measurement).
 * Deterministic: the same parameters and seed give the same trajectory and measurements bit for bit.
   The truth does not depend on the seed (noise never feeds back).
+* Two implementations of one step (``params.simulation.backend``): ``reference`` integrates with
+  ``AUVMSModel`` (Pinocchio CRBA/RNEA + NumPy hydrodynamics, ~0.7 ms a step) and ``fast`` runs the same
+  operations in the compiled kernel ``fastdyn.plant_steps`` (a few µs a step, the default). test_fastdyn checks
+  that the two agree; the reference is the definition.
 * A non-finite state after a step is a model bug: ``PlantDivergence`` names the components and the state
   is left at the last good step.
 """
@@ -27,6 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import fastdyn
 from .actuators import motors_from_params, thruster_matrix, thrusters_from_params
 from .model import NQ, AUVMSModel
 from .params import PlantParams, plant_params
@@ -67,6 +72,12 @@ class Plant:
         self._zero4 = np.zeros(4)
         self._zero2 = np.zeros(2)
         self._z = np.empty(10)
+        self.backend = params.simulation.backend
+        if self.backend == 'fast':
+            self._P = fastdyn.pack(self.model)
+            self._thr_decay = np.array(self.thrusters.decay, float)
+            self._mot_decay = np.array(self.motors.decay, float)
+            self._work = np.zeros(1)
         self.reset()
 
     # --- public API -------------------------------------------------------------------------------------------
@@ -94,7 +105,10 @@ class Plant:
         """Advance one dt with the commands held; returns (measurement, true state) at the new time."""
         f_cmd = self.thrusters.saturate(self._command(thruster_cmd, 4, 'thruster command', self._zero4))
         j_cmd = self.motors.saturate(self._command(joint_torque_cmd, 2, 'joint torque command', self._zero2))
-        self._step(f_cmd, j_cmd)
+        if self.backend == 'fast':
+            self._steps_fast(f_cmd, j_cmd, 1)
+        else:
+            self._step(f_cmd, j_cmd)
         return self.measurement, self.state
 
     def advance(self, thruster_cmd, joint_torque_cmd, n_steps: int) -> tuple[Measurement, PlantState]:
@@ -103,8 +117,11 @@ class Plant:
             raise ValueError(f'n_steps must be an integer >= 0, got {n_steps!r}')
         f_cmd = self.thrusters.saturate(self._command(thruster_cmd, 4, 'thruster command', self._zero4))
         j_cmd = self.motors.saturate(self._command(joint_torque_cmd, 2, 'joint torque command', self._zero2))
-        for _ in range(int(n_steps)):
-            self._step(f_cmd, j_cmd)
+        if self.backend == 'fast':
+            self._steps_fast(f_cmd, j_cmd, int(n_steps))
+        else:
+            for _ in range(int(n_steps)):
+                self._step(f_cmd, j_cmd)
         return self.measurement, self.state
 
     def truth(self) -> Measurement:
@@ -183,6 +200,32 @@ class Plant:
         self.state = PlantState(t, q, qd, f1, j1)
         z = self.sensors.update(truth_vector(q, qd, self._z))
         self.measurement = measurement_from_vector(t, z)
+
+    def _steps_fast(self, f_cmd: np.ndarray, j_cmd: np.ndarray, n: int) -> None:
+        """``n`` steps in the compiled kernel: the same operations as ``_step`` (see fastdyn.plant_steps)."""
+        if n == 0:
+            return
+        s = self.state
+        y = np.concatenate([s.q, s.qd])
+        thr, mot = self.thrusters.value.copy(), self.motors.value.copy()
+        self._work[0] = self.input_work
+        zf = self.sensors.filtered.copy()
+        noise = self.sensors.rng.standard_normal((n, 10))  # the same stream as n draws of 10
+        z = np.empty(10)
+        done = fastdyn.plant_steps(y, thr, mot, f_cmd, j_cmd, self._thr_decay, self._mot_decay, self.dt, n,
+                                   self._P, self.B, zf, self.sensors.lag, self.sensors.std, noise, self._work, z)
+        if done:
+            self._k += done
+            self.thrusters.commit(thr)
+            self.motors.commit(mot)
+            self.input_work = float(self._work[0])
+            self.state = PlantState(self._k * self.dt, y[:5].copy(), y[5:].copy(), thr, mot)
+            self.sensors.filtered = zf
+            self.measurement = measurement_from_vector(self.state.t, z)
+        if done < n:
+            # Redo the failing step in the reference to name the non-finite components.
+            self._step(f_cmd, j_cmd)
+            raise PlantDivergence(f'fast kernel diverged at t = {self.state.t:.6f} s but the reference did not')
 
     def _diverged(self, q, qd):
         bad = [f'q[{i}] ({STATE_NAMES[i]}) = {q[i]}' for i in range(NQ) if not np.isfinite(q[i])]

@@ -51,6 +51,7 @@
     simulation:
       dt: 0.001                 # s (1 kHz)
       seed: 1
+      backend: fast             # fast (compiled kernel) | reference (Pinocchio + NumPy, ~100x slower)
     trajectory:                 # desired end-effector motion (auvms_control/trajectory.py; the trajectory node)
       mode: circle              # circle | hold (stay at the start point) | goto (quintic to target)
       radius: 2.0               # m

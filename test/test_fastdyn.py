@@ -48,23 +48,35 @@ def test_forward_dynamics_and_rk4_match_reference():
     ref = model.forward_dynamics(q, qd, model.generalized_input(q, wrench, torques))
     assert np.abs(qdd - ref).max() < 1e-12 * max(1.0, np.abs(ref).max())
 
-    # One RK4 step of the kernel against RK4 written out on the reference model (actuators direct).
-    u_thr = np.linalg.pinv(B) @ wrench
-    x = np.concatenate([q, qd, u_thr, torques])
-    dt = 1e-3
 
-    def f(y):
-        tau_y = model.generalized_input(y[:5], B @ u_thr, torques)
-        return np.concatenate([y[5:10], model.forward_dynamics(y[:5], y[5:10], tau_y)])
 
-    y = x[:10]
-    k1 = f(y)
-    k2 = f(y + 0.5 * dt * k1)
-    k3 = f(y + 0.5 * dt * k2)
-    k4 = f(y + dt * k3)
-    y_ref = y + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    F.rk4_steps(x, u_thr, torques, dt, 1, P, B, 0.0, 0.0)
-    assert np.abs(x[:10] - y_ref).max() < 1e-13
+@pytest.mark.parametrize('scenario', ['auvms', 'ideal'])
+def test_fast_plant_matches_reference_plant(scenario):
+    """Both backends of Plant, 2 s of varying commands with lag, noise, current, friction: the same run."""
+    import dataclasses
+
+    from auvms_sim.plant import Plant
+    pp = plant_params(scenario)
+    ref = Plant(dataclasses.replace(pp, simulation=dataclasses.replace(pp.simulation, backend='reference')))
+    fast = Plant(dataclasses.replace(pp, simulation=dataclasses.replace(pp.simulation, backend='fast')))
+    rng = np.random.default_rng(5)
+    for k in range(40):
+        f, tq = rng.uniform(-70, 70, 4), rng.uniform(-25, 25, 2)  # beyond the limits: saturation too
+        m_ref, s_ref = ref.advance(f, tq, 50)
+        if k % 2:
+            m_fast, s_fast = fast.advance(f, tq, 50)
+        else:  # step() and advance() must agree as well
+            for _ in range(50):
+                m_fast, s_fast = fast.step(f, tq)
+    assert s_fast.t == s_ref.t
+    scale = 1.0 + np.abs(s_ref.qd).max()
+    assert np.abs(s_fast.q - s_ref.q).max() < 1e-9 * scale
+    assert np.abs(s_fast.qd - s_ref.qd).max() < 1e-9 * scale
+    assert np.abs(s_fast.thrust - s_ref.thrust).max() < 1e-9
+    assert np.abs(m_fast.q - m_ref.q).max() < 1e-9 * scale    # same noise stream, same lag
+    assert np.abs(m_fast.nu - m_ref.nu).max() < 1e-9 * scale
+    assert abs(fast.input_work - ref.input_work) < 1e-9 * max(1.0, abs(ref.input_work))
+    assert np.abs(s_ref.q[:2]).max() > 0.05  # it did move
 
 
 def test_cholesky_solve():

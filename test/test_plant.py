@@ -345,8 +345,10 @@ def test_bad_initial_state_refused():
 
 
 def test_non_finite_state_raises_naming_the_state():
-    """A model that returns NaN (a model bug) is caught after the step; the last good state is kept."""
-    plant = Plant(params())
+    """A model that returns NaN (a model bug) is caught after the step; the last good state is kept.
+
+    (The reference backend: the NaN is injected by patching the Python model.)"""
+    plant = Plant(params(simulation={'backend': 'reference'}))
     plant.step(np.zeros(4), np.zeros(2))
     good = plant.state
     real = plant.model.forward_dynamics
