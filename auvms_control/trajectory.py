@@ -184,6 +184,12 @@ class Trajectory:
                                               p.blend_time)
         # After this the desired point rests for good (inf: never).
         self.end_time = max(self.motion_time, self.blend_time)
+        # Local times at which mu_d' and mu_d'' jump (a sample there gives the right limit): the paper's
+        # unsmoothed circle starts and stops with a velocity step (not at t = 0 when blending from a motion).
+        self.breaks = ()
+        if self.mode == 'circle' and p.smooth_time == 0.0:
+            self.breaks = tuple(b for b in (0.0, self.motion_time)
+                                if math.isfinite(b) and not (b == 0.0 and self._blend is not None))
         self.end_point = (self.sample(self.end_time)[0] if math.isfinite(self.end_time) else None)
 
     # The time warp s(t) of the circle, with s' and s''.
@@ -267,6 +273,81 @@ class Trajectory:
             text = 'hold'
         text += f' from ({self.mu0[0]:.3f}, {self.mu0[1]:.3f})'
         return text + (f', blend {self.blend_time} s' if self._blend is not None else '')
+
+
+# --- the streamed plan --------------------------------------------------------------------------------------
+
+NS = 1_000_000_000
+
+
+class Plan:
+    """What the trajectory node streams: trajectories in sequence on the sim-time axis (integer ns).
+
+    The first starts at t_start_ns (before it: its mu0 at rest); a switch appends a new one at a grid point,
+    taking over the desired state there. Points lie on the grid t_start + k dt, so overlapping windows give
+    identical points; a velocity step (a break) also gets a point 1 ns before it with the left limit, so
+    interpolation at any integer-ns stamp sees the step where it is rather than smeared over dt.
+    """
+
+    def __init__(self, t_start_ns: int, traj: Trajectory):
+        self.t_start_ns = int(t_start_ns)
+        self.segments: list[tuple[int, Trajectory]] = [(self.t_start_ns, traj)]
+
+    @property
+    def current(self) -> Trajectory:
+        return self.segments[-1][1]
+
+    def sample_ns(self, ns):
+        """(pos, vel, acc) arrays at absolute sim times ns (int array)."""
+        ns = np.asarray(ns, dtype=np.int64).reshape(-1)
+        t0s = np.array([s[0] for s in self.segments], dtype=np.int64)
+        which = np.clip(np.searchsorted(t0s, ns, side='right') - 1, 0, len(t0s) - 1)
+        pos, vel, acc = (np.empty((ns.shape[0], 2)) for _ in range(3))
+        for i in np.unique(which):
+            m = which == i
+            t0, traj = self.segments[i]
+            pos[m], vel[m], acc[m] = traj.sample_many((ns[m] - t0) * 1e-9)
+        return pos, vel, acc
+
+    def next_grid_point(self, ns: int, dt_ns: int) -> int:
+        return self.t_start_ns + -(-(int(ns) - self.t_start_ns) // dt_ns) * dt_ns
+
+    def switch(self, params: TrajectoryParams, now_ns: int, dt_ns: int) -> int:
+        """Continue with a new trajectory of ``params`` from the first grid point at or after now_ns, from the
+        desired state there (C2). Before the start the first trajectory is simply replaced. Returns the sim
+        time (ns) of the switch."""
+        if now_ns < self.t_start_ns:
+            self.segments = [(self.t_start_ns, Trajectory(params, self.segments[0][1].mu0))]
+            return self.t_start_ns
+        t_sw = self.next_grid_point(now_ns, dt_ns)
+        pos, vel, acc = (a[0] for a in self.sample_ns([t_sw]))
+        self.segments = [s for s in self.segments if s[0] < t_sw]
+        self.segments.append((t_sw, Trajectory(params, pos, vel, acc)))
+        return t_sw
+
+    def breaks_ns(self):
+        """Absolute times (ns) of the velocity steps that are in effect."""
+        out = []
+        for i, (t0, traj) in enumerate(self.segments):
+            t_next = self.segments[i + 1][0] if i + 1 < len(self.segments) else None
+            for b in traj.breaks:
+                ns = t0 + int(round(b * NS))
+                if t_next is None or ns < t_next:
+                    out.append(ns)
+        return out
+
+    def window_ns(self, now_ns: int, dt_ns: int, horizon_ns: int):
+        """The point times (int ns, increasing) of a message at now_ns: from the grid point one step before
+        now (never before t = 0 of the sim) to the first grid point at or after now + horizon, plus the breaks
+        inside. Drops the segments that ended before the window."""
+        origin = self.t_start_ns
+        k_first = max((int(now_ns) - dt_ns - origin) // dt_ns, -(origin // dt_ns))
+        k_last = -(-(int(now_ns) + horizon_ns - origin) // dt_ns)
+        knots = origin + np.arange(k_first, k_last + 1, dtype=np.int64) * dt_ns
+        while len(self.segments) > 1 and self.segments[1][0] <= knots[0]:
+            self.segments.pop(0)
+        extra = [x for b in self.breaks_ns() for x in (b - 1, b) if knots[0] < b <= knots[-1]]
+        return np.unique(np.concatenate([knots, np.array(extra, dtype=np.int64)])) if extra else knots
 
 
 # --- interpolation of streamed points --------------------------------------------------------------------
