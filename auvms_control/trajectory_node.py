@@ -7,7 +7,8 @@ accelerations[0].linear; header.stamp = the time of the first point, time_from_s
 republished at `publish_rate` Hz of sim time, and at once after a start or a change, so the controller never
 waits; the controller interpolates at its own stamp (trajectory.sampler_from_msg). The points lie on a fixed
 grid (the start time plus multiples of horizon_dt), so messages that overlap carry identical points and the
-interpolated desired state does not depend on which message the controller holds (lockstep determinism).
+interpolated desired state does not depend on which message the controller holds (lockstep determinism). A
+velocity step (smooth_time 0) gets an extra point 1 ns before it, so no integer-ns stamp sees it smeared.
 
 Start: mu0 is the first pose on end_effector/pose (start_from_state) or the parameter `start`; t = 0 is
 `start_time`, else the stamp of that pose, else the first /clock message.

@@ -2,7 +2,6 @@
 import dataclasses
 import math
 import os
-import sys
 import uuid
 
 import numpy as np
@@ -11,7 +10,7 @@ import pytest
 from auvms_control.rosenv import entry_point_argv, wait_for
 from auvms_control.trajectory import (NS, Plan, Trajectory, TrajectoryParams, from_points, sampler_from_msg,
                                       trajectory_params)
-from auvms_sim.params import ParamError, config_dir, from_dict
+from auvms_sim.params import ParamError, config_dir
 
 MU0 = np.array([0.8127, 0.0565])  # about where the shipped initial state puts the end effector
 
@@ -514,3 +513,49 @@ def test_node_refuses_bad_params_file(spawn, tmp_path, section, words):
     assert proc.wait(timeout=60) == 2
     err = proc.output()[1]
     assert all(w in err for w in words), err
+
+
+@pytest.mark.ros
+def test_node_starts_from_the_start_parameter_at_the_first_clock(spawn, ros_node):
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from rosgraph_msgs.msg import Clock
+    from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+    ns = f'/traj_{uuid.uuid4().hex[:8]}'
+    proc = spawn(entry_point_argv(NODE, '--ros-args', '--params-file', CONFIG, '-r', f'__ns:={ns}',
+                                  '-p', 'trajectory.start_from_state:=false', '-p', 'trajectory.start:=[0.5, -0.5]',
+                                  '-p', 'trajectory.mode:=goto', '-p', 'trajectory.target:=[1.5, 0.5]',
+                                  '-p', 'trajectory.goto_duration:=1.0', prog='trajectory'), name='trajectory')
+    node = ros_node
+    reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+    clock_pub = node.create_publisher(Clock, '/clock', reliable)
+    got, diags = [], []
+    node.create_subscription(MultiDOFJointTrajectory, f'{ns}/trajectory', got.append, QoSProfile(
+        depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+    node.create_subscription(DiagnosticArray, '/diagnostics', lambda m: diags.extend(
+        s for s in m.status if s.name == f'{ns}/trajectory'), reliable)
+    clock = {'ns': 3 * NS}
+
+    def publish_clock():  # sim time stands at 3.0 s (the simulator waiting, say)
+        msg = Clock()
+        msg.clock.sec, msg.clock.nanosec = divmod(clock['ns'], NS)
+        clock_pub.publish(msg)
+
+    assert node.spin_until(lambda: got, timeout=60, each=publish_clock)
+    # t = 0 is the first /clock: 3.0 s; the first point one step before.
+    t0 = 3 * NS
+    assert _stamp_ns(got[0].header.stamp) == t0 - 50_000_000
+    goto = Trajectory(params(mode='goto', target=[1.5, 0.5], goto_duration=1.0), [0.5, -0.5])
+    _assert_matches(got[0], lambda ns_: goto.sample_many((ns_ - t0) * 1e-9))
+    assert np.allclose(_msg_arrays(got[0])[1][-1], [1.5, 0.5], atol=1e-15)  # the target within the horizon
+    # Diagnostics come at 1 Hz of sim time: let it run 2 s.
+    while clock['ns'] < 5 * NS:
+        clock['ns'] += 100_000_000
+        publish_clock()
+        node.spin_until(lambda: False, timeout=0.02)
+    assert node.spin_until(lambda: diags and diags[-1].message.startswith('goto'), timeout=30)
+    values = {kv.key: kv.value for kv in diags[-1].values}
+    assert values['mode'] == 'goto' and values['started'] == 'True'
+    assert int(values['messages_published']) >= 1 and values['parameter_changes_refused'] == '0'
+    assert proc.running()
