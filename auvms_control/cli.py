@@ -13,6 +13,7 @@ SUBCOMMANDS = {
     'evaluate': ('auvms_control.evaluate', 'closed-loop evaluation of every controller variant without ROS'),
     'report': ('auvms_control.report', 'figures (paper Figs. 4-8) and a metrics table from a bag'),
     'replay': ('auvms_sim.replay_node', 'play a bag back onto its topics with /clock'),
+    'replay-controller': ('auvms_control.controller_replay', 're-run the law on a bag, compare with its commands'),
     'bench': ('auvms_control.bench', 'speed figures: core and ROS real-time factors, latency, recorder'),
 }
 
