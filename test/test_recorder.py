@@ -51,6 +51,7 @@ def publisher_main(argv):
 
     import rclpy
     import rclpy.duration
+    import rclpy.signals
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
     from auvms_sim.recorder_node import message_class
@@ -60,7 +61,10 @@ def publisher_main(argv):
     parser.add_argument('--wait-for', nargs='*', default=list(TOPICS),
                         help='topics that must have a subscriber before publishing starts')
     args = parser.parse_args(argv)
-    rclpy.init()
+    stop = []
+    signal.signal(signal.SIGINT, lambda *_: stop.append(1))
+    signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
+    rclpy.init(signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
     node = rclpy.create_node('test_publisher')
     pubs = {}
     for topic, (typ, (rel, dur, depth)) in TOPICS.items():
@@ -95,11 +99,8 @@ def publisher_main(argv):
         if TOPICS[topic][1][0] == 'reliable':
             pub.wait_for_all_acked(rclpy.duration.Duration(seconds=10))
     print('DONE ' + json.dumps(sent), flush=True)
-    try:
-        while True:  # stay alive (the recorder may still be discovering); the test stops us
-            time.sleep(0.1)
-    except KeyboardInterrupt:
-        pass
+    while not stop:  # stay alive (the recorder may still be discovering); the test stops us
+        time.sleep(0.05)
     node.destroy_node()
     rclpy.try_shutdown()
     return 0
@@ -121,6 +122,13 @@ def _wait_line(proc, prefix, timeout=30.0):
         time.sleep(0.05)
     raise AssertionError(f'{proc.name}: no {prefix!r} line within {timeout} s; stdout:\n{proc.output()[0]}'
                          f'\nstderr:\n{proc.output()[1]}')
+
+
+def _wait_for_log(proc, text, timeout=30.0):
+    deadline = time.monotonic() + timeout
+    while text not in proc.output()[1]:
+        assert proc.running() and time.monotonic() < deadline, proc.output()
+        time.sleep(0.05)
 
 
 def start_publisher(spawn, count, rate=200.0, name='publisher', wait_for=None):
@@ -191,6 +199,14 @@ def test_records_every_message_and_finalizes_on_sigint(spawn, tmp_path):
             assert seen[topic] == list(range(n)), topic
         else:
             assert seen[topic] == sorted(set(seen[topic])), topic  # in order, no duplicates
+    # The recorder's own /diagnostics (recorded with the rest) carried its counts while it ran.
+    counts = []
+    for _, d in reader.decoded_messages(['/diagnostics']):
+        for status in d.status:
+            if status.name.endswith('recorder'):
+                values = {kv.key: kv.value for kv in status.values}
+                counts.append(int(values[f'{ROS_PREFIX}/odom']))
+    assert counts and counts == sorted(counts) and 0 < counts[-1] <= n
     # The counts are logged at exit.
     err = rec.output()[1]
     assert f'{ROS_PREFIX}/odom: {n}' in err and 'closed ' in err
@@ -199,8 +215,11 @@ def test_records_every_message_and_finalizes_on_sigint(spawn, tmp_path):
 def test_sigterm_finalizes_too(spawn, tmp_path):
     from auvms_sim.bag import BagReader
     out = tmp_path / 'term'  # a rosbag2 directory this time
+    # The recorder first and on sim time: its discovery runs on wall time, so it finds the topics that appear
+    # later although no /clock is published before it subscribes.
+    rec = start_recorder(spawn, out, '-p', f'topics:=["{ROS_PREFIX}/odom", "clock"]', '-p', 'use_sim_time:=true')
+    _wait_for_log(rec, 'recording to')
     pub = start_publisher(spawn, 100, wait_for=[f'{ROS_PREFIX}/odom', '/clock'])
-    rec = start_recorder(spawn, out, '-p', f'topics:=["{ROS_PREFIX}/odom", "clock"]')
     _wait_line(pub, 'DONE', timeout=60)
     rec.popen.send_signal(signal.SIGTERM)
     assert rec.wait(timeout=20) == 0

@@ -22,6 +22,7 @@ T0 = 1_700_000_000_000_000_000  # ns: recorded (wall) log times
 
 def listener_main(argv):
     import rclpy
+    import rclpy.signals
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
     from auvms_sim.recorder_node import message_class
@@ -232,6 +233,35 @@ def test_loop_plays_again_until_sigint(spawn, tmp_path):
     first = [d.hex() for t, _, d in raw if t == '/replay_test/joint_states']
     assert got[:2 * n] == first + first
     assert all(g['topic'] != '/clock' for g in received(out))
+
+
+def test_replays_a_bag_made_by_the_recorder(spawn, tmp_path):
+    """The whole path: publisher -> recorder process -> bag -> replay process -> listener, same bytes."""
+    from auvms_control.rosenv import entry_point_argv
+    from auvms_sim.bag import BagReader
+    publisher_script = os.path.join(os.path.dirname(__file__), 'test_recorder.py')
+    bag = tmp_path / 'recorded.mcap'
+    pub = spawn([sys.executable, publisher_script, 'publish', '--count', '100', '--rate', '100',
+                 '--wait-for', '/rec_test/odom', '/rec_test/joint_states'], name='publisher')
+    rec = spawn(entry_point_argv('auvms_sim.recorder_node:main', '--ros-args', '-p', f'output:={bag}',
+                                 '-p', 'discovery_period:=0.2', '-p', 'regex:=^/rec_test/(odom|joint_states)$',
+                                 prog='recorder'), name='recorder')
+    _wait_for(lambda: 'DONE' in pub.output()[0], 60, 'the publisher')
+    rec.stop()  # SIGINT: finalized
+    pub.stop()
+    recorded = [(m.topic, m.data) for m in BagReader(bag).messages()]
+    assert sorted({t for t, _ in recorded}) == ['/rec_test/joint_states', '/rec_test/odom']
+    assert len(recorded) == 200
+    out = tmp_path / 'got.jsonl'
+    listener = start_listener(spawn, out, '/rec_test/odom=nav_msgs/msg/Odometry',
+                              '/rec_test/joint_states=sensor_msgs/msg/JointState')
+    rc, err = run_replay(spawn, bag, '--rate', '4', '--wait-for-subscribers')
+    assert rc == 0, err
+    _wait_for(lambda: len(received(out)) >= len(recorded), 10, 'every message at the listener')
+    listener.stop()
+    got = received(out)
+    for topic in ('/rec_test/odom', '/rec_test/joint_states'):
+        assert [g['data'] for g in got if g['topic'] == topic] == [d.hex() for t, d in recorded if t == topic]
 
 
 def test_recover_plays_the_readable_part(spawn, tmp_path):
