@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import heapq
 import io
+import json
 import os
 import re
 import struct
@@ -44,7 +45,7 @@ from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError
 from mcap.opcode import Opcode
 from mcap.reader import SeekingReader
-from mcap.records import Channel, Chunk, Message, Schema
+from mcap.records import Channel, Chunk, Header, Message, Metadata, Schema
 from mcap.stream_reader import CRCValidationError, breakup_chunk
 from mcap.writer import CompressionType, Writer
 
@@ -172,7 +173,6 @@ class MessageDefinitions:
         path = self._find(pkg, name, '.json')
         if path is None:
             return ''
-        import json
         try:
             with open(path, encoding='utf-8') as f:
                 doc = json.load(f)
@@ -640,7 +640,6 @@ class BagReader:
                 op, length = struct.unpack('<BQ', f.read(9))
                 if op != Opcode.METADATA:
                     return
-                from mcap.records import Metadata
                 rec = Metadata.read(ReadDataStream(io.BytesIO(f.read(length))))
             self.rosbag2_metadata = yaml.safe_load(rec.metadata.get('serialized_metadata', '')) or None
         except (OSError, struct.error, yaml.YAMLError, McapError):
@@ -690,7 +689,6 @@ class BagReader:
     def _scan_record(self, op, body, pos, length):
         stream = ReadDataStream(io.BytesIO(body))
         if op == Opcode.HEADER:
-            from mcap.records import Header
             self.profile = Header.read(stream).profile
         elif op == Opcode.SCHEMA:
             s = Schema.read(stream)
