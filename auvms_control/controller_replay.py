@@ -13,7 +13,8 @@ the regression check after a controller change (replay an old bag with the new l
 Why a lockstep bag replays exactly (difference 0): the replay sees the same float64 inputs the node saw (CDR
 decoded from the recorded bytes through the same ``auvms_sim.conversions`` functions, heading unwrapped along
 the same sequence of states), the same desired state (the trajectory node's points lie on one fixed time grid,
-so every message that covers a stamp interpolates it to the same bits; ``report._Desired``), the same reset and
+so the messages that cover a stamp interpolate it to the same bits, the latest one as the controller's does;
+``report._Desired``), the same reset and
 the same sequence of updates (dt from consecutive stamps). What breaks exactness: another scenario or seed than
 the run's (``--scenario`` with the launcher's params.yaml, ``--seed``), a parameter changed at runtime, states
 lost by the recorder or by a free-running controller (the replay then integrates steps the node did not, or

@@ -151,9 +151,10 @@ class _Desired:
     """The desired state at a stamp from the recorded trajectory messages, as the controller sampled it.
 
     The controller holds its latest message and samples it at the state's stamp. The trajectory node puts its
-    points on one fixed grid, so every message that covers a stamp interpolates it to the same bits: here the
-    latest message (by its first point) that covers the stamp is sampled, with the same PointSampler.sample
-    call. Before the first message's first point: its first point (the sampler holds it, as the controller's
+    points on one fixed grid, so every message that covers a stamp interpolates it to the same bits (the same
+    two points, the same quintic), except at a message's very last point, which it gives as its last quintic's
+    end value (equal to rounding). Here the latest message (by its first point) that covers the stamp is
+    sampled with the same PointSampler.sample call: like the controller's, it reaches a horizon ahead. Before the first message's first point: its first point (the sampler holds it, as the controller's
     does); a stamp that no message covers gives None (counted as uncovered).
     """
 
@@ -650,6 +651,9 @@ def metrics_markdown(metrics: dict, bag_path: str) -> str:
     lines += ['| metric | value | unit |', '|---|---:|---|']
     lines += [f'| {a} | {b} | {c} |' for a, b, c in rows]
     lines += ['', f'Settle time {m["settle_time_s"]:g} s; {m["samples"]} samples. Task error: {m["error_source"]}.']
+    if m['rms_error_m'] is None and m['samples']:
+        lines.append(f'No sample after the settle time: the run is {m["duration_s"]:.3f} s long '
+                     f'(auvms report --settle-time S for a shorter one).')
     if m.get('disturbance_reference'):
         lines.append(f'Disturbance reference: {m["disturbance_reference"]}.')
     lines += ['', '| topic | messages |', '|---|---:|']
