@@ -266,7 +266,7 @@ class SimulatorNode(Node):
                         'commanded to zero')
                 cmds.append(np.zeros(n))
             else:
-                cmds.append(c[1])
+                cmds.append(np.zeros(n) if c is None else c[1])
         self._advance(*cmds)
 
     def _advance(self, thrusters, joint_torques):
@@ -337,11 +337,9 @@ class SimulatorNode(Node):
         self.pub_diag.publish(cv.diagnostics_msg(self.plant.t, f'auvms/{self.get_name()}', c, text, level))
 
     def on_shutdown(self):
-        if self.counters['steps']:
-            self.get_logger().info(
-                f'stopped at t = {self.plant.t:.3f} s: {self.counters["steps"]} control periods, '
-                f'{self.counters["refused_commands"]} commands refused, '
-                f'{self.counters["lockstep_waits"]} lockstep re-sends')
+        self.counters['parameter_changes_refused'] = self.params.refused
+        counters = ' '.join(f'{k}={v}' for k, v in self.counters.items())
+        self.get_logger().info(f'stopped at t = {self.plant.t:.3f} s; counters: {counters}')
 
 
 def main(argv=None) -> int:

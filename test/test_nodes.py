@@ -1,0 +1,432 @@
+"""The simulator and controller nodes as real processes on this run's own ROS domain (no mocked DDS).
+
+Lockstep determinism (two runs, same seed -> identical state streams), the command handshake and refusal of bad
+commands, free-run command timeout, remapping, parameter files, bad parameters refused with reasons (at start:
+non-zero exit naming the key; on change: the set_parameters result's reason), the launcher's supervision, and the
+launch file's references. Figures against the offline evaluation are in test_demo.py.
+"""
+import ast
+import json
+import math
+import os
+import re
+import signal
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from auvms_control.launch import (ENTRY_POINTS, Launcher, node_argv, scenario_parameters, write_params_file)
+from auvms_control.rosenv import entry_point_argv, wait_for
+
+REPO = Path(__file__).resolve().parent.parent
+CONFIG = REPO / 'config' / 'auvms.yaml'
+NS = '/auvms'
+
+
+def _period_ns():
+    from auvms_control.controller import controller_params
+    from auvms_sim.params import plant_params
+    rate = controller_params(require_all=False).rate
+    dt = plant_params().simulation.dt
+    return int(round(1e9 / rate)), int(round(dt * 1e9))
+
+
+# A test subscriber: records the states of one run (deduplicated by stamp: a re-sent state is the same state) and
+# /diagnostics until the ground truth reaches `until` ns, then writes JSON and exits 0 (3 at the deadline). It
+# prints 'first state' when the simulator has matched it: discovery on this host can take seconds, so tests start
+# the simulator in lockstep (it re-sends the state at t = 0 until answered) and the rest after that line.
+LISTENER = r'''
+import json, sys, time
+import rclpy
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from diagnostic_msgs.msg import DiagnosticArray
+from nav_msgs.msg import Odometry
+from sensor_msgs.msg import JointState
+
+ns, odom_topic, until, out, deadline = sys.argv[1], sys.argv[2], int(sys.argv[3]), sys.argv[4], float(sys.argv[5])
+rclpy.init()
+node = rclpy.create_node('state_listener', namespace=ns)
+qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+data = {'gt_odom': {}, 'gt_js': {}, 'odom': {}, 'js': {}, 'thrusters': {}, 'torques': {}, 'diagnostics': []}
+
+def st(m):
+    return str(m.header.stamp.sec * 1000000000 + m.header.stamp.nanosec)
+
+def odom(key):
+    def cb(m):
+        p, o, t = m.pose.pose.position, m.pose.pose.orientation, m.twist.twist
+        if key == 'gt_odom' and not data[key]:
+            print('first state', st(m), flush=True)  # the simulator has matched us
+        data[key][st(m)] = [p.x, p.y, o.z, o.w, t.linear.x, t.linear.y, t.angular.z]
+    return cb
+
+def js(key, fields):
+    def cb(m):
+        data[key][st(m)] = [list(m.name)] + [list(getattr(m, f)) for f in fields]
+    return cb
+
+def diag(m):
+    for s in m.status:
+        data['diagnostics'].append({'name': s.name, **{kv.key: kv.value for kv in s.values}})
+
+node.create_subscription(Odometry, 'ground_truth/odom', odom('gt_odom'), qos)
+node.create_subscription(JointState, 'ground_truth/joint_states', js('gt_js', ('position', 'velocity', 'effort')), qos)
+node.create_subscription(Odometry, odom_topic, odom('odom'), qos)
+node.create_subscription(JointState, 'joint_states', js('js', ('position', 'velocity', 'effort')), qos)
+node.create_subscription(JointState, 'cmd/thrusters', js('thrusters', ('effort',)), qos)
+node.create_subscription(JointState, 'cmd/joint_torques', js('torques', ('effort',)), qos)
+node.create_subscription(DiagnosticArray, '/diagnostics', diag, qos)
+print('ready', flush=True)
+end = time.monotonic() + deadline
+def done():
+    return all(str(until) in data[k] for k in ('gt_odom', 'gt_js'))
+try:
+    while not done() and time.monotonic() < end:
+        rclpy.spin_once(node, timeout_sec=0.1)
+    t_end = time.monotonic() + 0.3
+    while time.monotonic() < t_end:
+        rclpy.spin_once(node, timeout_sec=0.05)
+except KeyboardInterrupt:  # stopped by the test: keep what came (the failure report shows it)
+    pass
+with open(out, 'w') as f:
+    json.dump(data, f)
+sys.exit(0 if done() else 3)
+'''
+
+PUBLISHER = r'''
+import json, sys, time
+import rclpy
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from builtin_interfaces.msg import Time
+
+ns = sys.argv[1]
+msgs = json.loads(sys.argv[2])   # [[topic, stamp_ns, names, effort], ...]
+readers = int(sys.argv[3])       # subscriptions to wait for on every topic
+rclpy.init()
+node = rclpy.create_node('cmd_publisher', namespace=ns)
+qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+pubs = {t: node.create_publisher(JointState, t, qos) for t in {m[0] for m in msgs}}
+end = time.monotonic() + 30
+while any(p.get_subscription_count() < readers for p in pubs.values()) and time.monotonic() < end:
+    rclpy.spin_once(node, timeout_sec=0.05)
+time.sleep(3.0)  # matched here; give the other side time to match us too (else the first messages are lost)
+for topic, stamp, names, effort in msgs:
+    m = JointState()
+    m.header.stamp = Time(sec=stamp // 1000000000, nanosec=stamp % 1000000000)
+    m.name = names
+    m.effort = [float(x) for x in effort]
+    pubs[topic].publish(m)
+    time.sleep(0.05)
+time.sleep(1.0)
+print('sent', len(msgs), flush=True)
+'''
+
+
+def _listener(spawn, tmp_path, name, until_ns, odom_topic='odom', deadline=50):
+    out = tmp_path / f'{name}.json'
+    proc = spawn([sys.executable, '-c', LISTENER, NS, odom_topic, until_ns, out, deadline], name=name)
+    assert wait_for(lambda: 'ready' in proc.output()[0] or not proc.running(), 30), 'listener did not start'
+    return proc, out
+
+
+def _matched(listener, timeout=30):
+    assert wait_for(lambda: 'first state' in listener.output()[0] or not listener.running(), timeout), \
+        'the simulator never reached the listener'
+
+
+def _node(spawn, name, *extra, params_file=CONFIG, overrides=None, remaps=None, proc_name=None):
+    argv = node_argv(name, str(params_file), NS, overrides, remaps) + list(extra)
+    return spawn(argv, name=proc_name or name)
+
+
+def _wait_exit(proc, timeout):
+    try:
+        return proc.wait(timeout=timeout)
+    except Exception:  # noqa: BLE001 - reported below with the process logs
+        pytest.fail(f'{proc.name} did not end within {timeout} s')
+
+
+def _no_traceback(proc):
+    err = proc.output()[1]
+    assert 'Traceback' not in err, err
+
+
+# --- no ROS ---------------------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize('exe', ['simulator', 'controller'])
+def test_help_prints_usage_without_ros(exe, tmp_path, spawn):
+    # No ROS_DOMAIN_ID games here: --help must not create a context at all, so an invalid domain id cannot hurt.
+    env = dict(os.environ, ROS_DOMAIN_ID='not-a-number')
+    proc = spawn(entry_point_argv(ENTRY_POINTS[exe], '--help', prog=exe), name=exe, env=env)
+    assert _wait_exit(proc, 60) == 0, proc.output()[1]
+    out = proc.output()[0]
+    assert out.startswith(f'usage: {exe}')
+    assert 'model.vehicle.mass = 125.0' in out and 'cmd/thrusters' in out
+    if exe == 'simulator':
+        assert "mode = 'lockstep'" in out
+    else:
+        assert 'controller.kc' in out
+
+
+# --- lockstep -------------------------------------------------------------------------------------------------
+
+def _closed_loop(spawn, tmp_path, tag, duration, seed):
+    """One lockstep run of simulator + controller + trajectory; returns the listener's record."""
+    period, _ = _period_ns()
+    until = int(round(duration * 1e9))
+    listener, out = _listener(spawn, tmp_path, f'listener-{tag}', until)
+    common = {'simulation.seed': seed}
+    sim = _node(spawn, 'simulator', overrides={**common, 'duration': duration, 'mode': 'lockstep',
+                                                'lockstep_timeout': 0.2}, proc_name=f'simulator-{tag}')
+    _matched(listener)
+    traj = _node(spawn, 'trajectory', overrides=common, proc_name=f'trajectory-{tag}')
+    ctrl = _node(spawn, 'controller', overrides=common, proc_name=f'controller-{tag}')
+    assert _wait_exit(sim, 55) == 0
+    assert _wait_exit(listener, 30) == 0, 'the listener missed the end of the run'
+    for p in (ctrl, traj):
+        assert p.stop(timeout=10) == 0, f'{p.name} did not stop cleanly on SIGINT'
+        _no_traceback(p)
+    _no_traceback(sim)
+    return json.loads(out.read_text()), period, until
+
+
+@pytest.mark.ros
+def test_lockstep_runs_are_deterministic(spawn, tmp_path):
+    duration, seed = 2.0, 7
+    a, period, until = _closed_loop(spawn, tmp_path, 'a', duration, seed)
+    b, _, _ = _closed_loop(spawn, tmp_path, 'b', duration, seed)
+    n = until // period + 1
+    for key in ('gt_odom', 'gt_js', 'odom', 'js'):
+        # Every control period from 0 to the end, each state once (re-sends deduplicated by stamp).
+        assert sorted(map(int, a[key])) == [k * period for k in range(n)], key
+        assert a[key] == b[key], f'{key}: the two runs differ'
+    # Commands answer each state but the last (the simulator stops there), identically.
+    for key in ('thrusters', 'torques'):
+        assert set(map(int, a[key])) >= {k * period for k in range(n - 1)}, key
+        common = set(a[key]) & set(b[key])
+        assert all(a[key][s] == b[key][s] for s in common)
+    # Something moved: the vehicle and the arm are not at rest at the end.
+    end = a['gt_odom'][str(until)]
+    start = a['gt_odom']['0']
+    assert math.hypot(end[0] - start[0], end[1] - start[1]) > 1e-4
+    thrust = [abs(x) for s in a['thrusters'].values() for x in s[1]]
+    assert max(thrust) > 0.1
+    # The measured state differs from the truth (seeded noise), the same in both runs.
+    assert a['odom'][str(until)] != a['gt_odom'][str(until)]
+
+
+@pytest.mark.ros
+def test_lockstep_handshake_and_bad_commands(spawn, tmp_path):
+    """Only a valid pair of commands stamped with the current state advances the simulator; bad ones are refused
+    and counted, never integrated."""
+    period, _ = _period_ns()
+    listener, out = _listener(spawn, tmp_path, 'listener', period, deadline=40)
+    sim = _node(spawn, 'simulator', overrides={'mode': 'lockstep', 'diagnostics_period': 0.2,
+                                               'lockstep_timeout': 0.3})
+    _matched(listener)
+    thr, jt = ['thruster_1', 'thruster_2', 'thruster_3', 'thruster_4'], ['joint1', 'joint2']
+    nan = float('nan')
+    msgs = [
+        ['cmd/thrusters', 0, thr, [1.0, nan, 0.0, 0.0]],           # NaN
+        ['cmd/thrusters', 0, thr[:3], [1.0, 1.0, 0.0]],             # wrong length
+        ['cmd/joint_torques', 0, ['joint1', 'elbow'], [0.1, 0.2]],  # unknown name
+        ['cmd/joint_torques', 0, jt, [0.1]],                        # names/effort mismatch
+        ['cmd/thrusters', 0, thr, [10.0, 10.0, 0.0, 0.0]],          # valid: with the next one, one step
+        ['cmd/joint_torques', 0, list(reversed(jt)), [0.5, 0.0]],   # valid: joint2 0.5, joint1 0 (reordered)
+        ['cmd/thrusters', 0, thr, [10.0, 10.0, 0.0, 0.0]],          # stale now (stamp 0 is left behind)
+    ]
+    # Two readers of each topic: the listener and the simulator.
+    pub = spawn([sys.executable, '-c', PUBLISHER, NS, json.dumps(msgs), 2], name='publisher')
+    assert _wait_exit(pub, 40) == 0
+    assert _wait_exit(listener, 30) == 0
+    rec = json.loads(out.read_text())
+    assert sim.stop(timeout=10) == 0
+    _no_traceback(sim)
+    # Exactly one control period was advanced: the states at 0 and at one period, nothing else.
+    assert sorted(map(int, rec['gt_odom'])) == [0, period]
+    # The valid joint torque (reordered by name) acts: effort of joint2 moves towards 0.5 N m, joint1 stays 0.
+    effort = rec['gt_js'][str(period)][3]
+    assert effort[0] == 0.0 and 0.0 < effort[1] <= 0.5
+    diags = [d for d in rec['diagnostics'] if d['name'].endswith('simulator')]
+    last = diags[-1]
+    assert last['refused_thrusters'] == '2' and last['refused_joint_torques'] == '2'
+    assert last['refused_commands'] == '4' and last['stale_commands'] == '1'
+    assert last['steps'] == '1' and last['plant_rejected_commands'] == '0'
+    err = sim.output()[1]
+    assert 'command refused (not integrated)' in err and 'not finite' in err
+
+
+def _final_counters(proc) -> dict:
+    """The counters the simulator logs when it stops ('counters: steps=... refused_commands=...')."""
+    m = re.search(r'counters: (.*)$', proc.output()[1], re.M)
+    assert m, proc.output()[1]
+    return dict(kv.split('=', 1) for kv in m.group(1).split())
+
+
+@pytest.mark.ros
+def test_free_run_zeroes_actuators_after_command_timeout(spawn):
+    period, _ = _period_ns()
+    sim = _node(spawn, 'simulator', overrides={'mode': 'free_run', 'real_time_factor': 1.0, 'duration': 0.8,
+                                               'command_timeout': 0.3})
+    assert _wait_exit(sim, 40) == 0
+    _no_traceback(sim)
+    err = sim.output()[1]
+    # Said once per input, when the timeout (sim time) passed.
+    assert err.count('cmd/thrusters: no command for 0.3 s (sim time): actuators commanded to zero') == 1
+    assert err.count('cmd/joint_torques: no command for 0.3 s (sim time): actuators commanded to zero') == 1
+    c = _final_counters(sim)
+    assert c['command_timeouts'] == '2' and c['steps'] == str(int(0.8e9) // period)
+    assert c['lockstep_waits'] == '0' and c['refused_commands'] == '0'
+
+
+# --- names, files, parameters ------------------------------------------------------------------------------------
+
+@pytest.mark.ros
+def test_remapped_topics_close_the_loop(spawn, tmp_path):
+    """odom remapped on both sides (and nothing on the default name): the loop still runs to its end."""
+    remap = {'odom': 'vehicle/odom'}
+    duration = 0.5
+    listener, out = _listener(spawn, tmp_path, 'listener', int(duration * 1e9), odom_topic='vehicle/odom')
+    sim = _node(spawn, 'simulator', overrides={'duration': duration, 'lockstep_timeout': 0.2}, remaps=remap)
+    _matched(listener)
+    _node(spawn, 'trajectory')
+    _node(spawn, 'controller', remaps=remap)
+    assert _wait_exit(sim, 50) == 0
+    assert _wait_exit(listener, 20) == 0
+    rec = json.loads(out.read_text())
+    period, _ = _period_ns()
+    assert sorted(map(int, rec['odom'])) == sorted(map(int, rec['gt_odom']))  # received on the remapped name
+    assert len(rec['odom']) == int(round(duration * 1e9)) // period + 1
+
+
+@pytest.mark.ros
+def test_params_file_sets_the_parameters(spawn, tmp_path):
+    """A scenario with another initial state, control rate and plant step, given as a params file."""
+    data = scenario_parameters(None)
+    data['initial']['q'] = [1.5, -2.0, 0.3, 0.5, -1.0]
+    data['controller']['rate'] = 100.0
+    data['simulation']['dt'] = 0.002
+    pfile = write_params_file(data, str(tmp_path / 'scenario.yaml'))
+    listener, out = _listener(spawn, tmp_path, 'listener', 0, deadline=40)
+    sim = _node(spawn, 'simulator', params_file=pfile, overrides={'lockstep_timeout': 0.2})
+    assert _wait_exit(listener, 30) == 0
+    assert sim.running()
+    rec = json.loads(out.read_text())
+    x, y, qz, qw = rec['gt_odom']['0'][:4]
+    assert (x, y) == (1.5, -2.0)
+    assert math.isclose(2 * math.atan2(qz, qw), 0.3, abs_tol=1e-12)
+    assert rec['gt_js']['0'][1] == [0.5, -1.0]
+    assert 'control period 10 ms = 5 x 2 ms' in sim.output()[1]
+    assert sim.stop(timeout=10) == 0
+
+
+@pytest.mark.parametrize('exe, override, key, reason', [
+    ('simulator', 'model.vehicle.mass:=-1.0', 'model.vehicle.mass', 'must be > 0'),
+    ('simulator', 'mode:=fast', 'mode', 'must be one of lockstep, free_run'),
+    ('simulator', 'controller.rate:=300.0', 'controller.rate', 'whole number'),
+    ('controller', 'controller.kc:=[1.0, 2.0, 3.0, 4.0]', 'controller.kc', 'must be symmetric'),
+    ('controller', 'motors.max_torque:=0.0', 'motors.max_torque', 'must be > 0'),
+    ('controller', 'controller.variant:=magic', 'controller.variant', 'must be one of pid, paper_no_estimator'),
+])
+def test_bad_parameter_at_start_exits_nonzero_naming_the_key(spawn, exe, override, key, reason):
+    proc = _node(spawn, exe, '-p', override)
+    assert _wait_exit(proc, 60) == 2
+    err = proc.output()[1]
+    assert f'{exe}: bad parameter {key}: ' in err and reason in err, err
+    _no_traceback(proc)
+
+
+@pytest.mark.ros
+def test_parameter_changes_are_validated_with_reasons(spawn):
+    import rclpy
+    from rcl_interfaces.srv import SetParameters
+    from rclpy.parameter import Parameter
+
+    sim = _node(spawn, 'simulator', overrides={'lockstep_timeout': 1.0})
+    ctrl = _node(spawn, 'controller')
+    rclpy.init()
+    try:
+        node = rclpy.create_node('param_client')
+
+        def set_params(target, **values):
+            cli = node.create_client(SetParameters, f'{NS}/{target}/set_parameters')
+            assert cli.wait_for_service(timeout_sec=30), f'{target} has no parameter service'
+            req = SetParameters.Request()
+            req.parameters = [Parameter(k.replace('__', '.'), value=v).to_parameter_msg() for k, v in values.items()]
+            fut = cli.call_async(req)
+            rclpy.spin_until_future_complete(node, fut, timeout_sec=30)
+            assert fut.done()
+            node.destroy_client(cli)
+            return fut.result().results[0]
+
+        r = set_params('controller', controller__kc=[10.0, -1.0])
+        assert not r.successful and 'controller.kc' in r.reason and 'positive definite' in r.reason
+        r = set_params('controller', controller__gamma=[1.0, 2.0, 3.0])
+        assert not r.successful and 'controller.gamma: expected 2 values (diagonal) or 4' in r.reason
+        r = set_params('controller', model__arm__link_lengths=[0.4, 0.2])
+        assert not r.successful and r.reason.startswith('model.arm.link_lengths: cannot change at runtime')
+        r = set_params('controller', controller__kc=[12.0, 12.0])  # a good gain is taken
+        assert r.successful, r.reason
+        r = set_params('simulator', model__vehicle__length=1.0)
+        assert not r.successful and r.reason.startswith('model.vehicle.length: cannot change at runtime')
+        r = set_params('simulator', real_time_factor=-2.0)
+        assert not r.successful and r.reason == 'real_time_factor: must be > 0, got -2.0'
+        r = set_params('simulator', command_timeout=0.25)
+        assert r.successful, r.reason
+        node.destroy_node()
+    finally:
+        rclpy.shutdown()
+    assert 'parameters changed: controller.kc' in ctrl.output()[1]
+    for p in (sim, ctrl):
+        assert p.stop(timeout=10) == 0
+        _no_traceback(p)
+
+
+# --- the launcher -------------------------------------------------------------------------------------------------
+
+@pytest.mark.ros
+def test_launcher_reports_a_dead_node_and_stops_the_others(ros_env, tmp_path):
+    with Launcher(None, NS, ('simulator', 'controller', 'trajectory'), env=ros_env,
+                  log_dir=str(tmp_path / 'logs')) as launcher:
+        launcher.start()
+        ctrl = launcher.children['controller']
+        assert wait_for(lambda: 'variant' in ''.join(ctrl.tail), 60), 'controller did not start'
+        os.kill(ctrl.proc.pid, signal.SIGKILL)
+        result = launcher.supervise(timeout=60)
+    assert result.code == 1 and result.failed == 'controller'
+    assert result.reason == f'controller exited with code {-signal.SIGKILL}: stopping the other nodes'
+    for name in ('simulator', 'trajectory'):
+        assert result.nodes[name].stopped and result.nodes[name].returncode == 0, result.describe()
+    text = result.describe()
+    assert 'last stderr lines of controller' in text and 'variant' in text
+
+
+def test_launcher_refuses_a_bad_scenario_before_starting(tmp_path):
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text(f'extends: {CONFIG}\nmotors:\n  max_torque: -3.0\n')
+    from auvms_sim.params import ParamError
+    with pytest.raises(ParamError, match=r'motors.max_torque: must be > 0'):
+        Launcher(str(bad), log_dir=str(tmp_path / 'logs'))
+
+
+def test_launch_file_names_existing_executables_and_parameter_files():
+    text = (REPO / 'launch' / 'auvms.launch.py').read_text()
+    tree = ast.parse(text)
+    executables, files = set(), set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Call) and getattr(node.func, 'id', getattr(node.func, 'attr', None)) == 'Node':
+            for kw in node.keywords:
+                if kw.arg == 'executable':
+                    executables.add(ast.literal_eval(kw.value))
+        if isinstance(node, ast.Constant) and isinstance(node.value, str) and node.value.endswith('.yaml'):
+            files.add(node.value)
+    setup = ast.parse((REPO / 'setup.py').read_text())
+    nodes = next(ast.literal_eval(n.value) for n in setup.body if isinstance(n, ast.Assign)
+                 and any(getattr(t, 'id', None) == 'NODES' for t in n.targets))
+    assert executables >= {'simulator', 'controller', 'trajectory'}
+    assert executables <= set(nodes), executables - set(nodes)
+    assert files and all((REPO / 'config' / f).is_file() for f in files), files
+    assert re.search(r"get_package_share_directory\(\s*'auvms'\s*\)", text)
