@@ -154,8 +154,9 @@ class _Desired:
     points on one fixed grid, so every message that covers a stamp interpolates it to the same bits (the same
     two points, the same quintic), except at a message's very last point, which it gives as its last quintic's
     end value (equal to rounding). Here the latest message (by its first point) that covers the stamp is
-    sampled with the same PointSampler.sample call: like the controller's, it reaches a horizon ahead. Before the first message's first point: its first point (the sampler holds it, as the controller's
-    does); a stamp that no message covers gives None (counted as uncovered).
+    sampled with the same PointSampler.sample call: like the controller's, it reaches a horizon ahead. Before
+    the first message's first point: its first point (the sampler holds it, as the controller's does); a stamp
+    that no message covers gives None (counted as uncovered).
     """
 
     def __init__(self, samplers):

@@ -4,8 +4,9 @@ session bag): the law re-run on the recorded states and desired trajectory repro
 Why exactly (to 0, asserted to 1e-12): the replay gets the float64 values the controller node got (CDR decoded
 from the recorded bytes, the same conversion functions, the heading unwrapped along the same states), the same
 desired state (the streamed trajectory points lie on one time grid, so the messages that cover a stamp
-interpolate it to the same bits; test_report checks this on the trajectory node's windows), the same reset (first state, the run's seed) and the same sequence of
-updates; the same code on the same machine then does the same arithmetic.
+interpolate it to the same bits; test_report checks this on the trajectory node's windows), the same reset
+(first state, the run's seed) and the same sequence of updates; the same code on the same machine then does the
+same arithmetic.
 """
 import json
 
