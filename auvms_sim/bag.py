@@ -811,6 +811,9 @@ class BagReader:
                 yield BagMessage(channels[m.channel_id].topic, types[m.channel_id], m.log_time, m.data,
                                  m.publish_time)
 
+    def __iter__(self) -> Iterator[BagMessage]:
+        return self.messages()
+
     def _read_chunk(self, f, ref: _ChunkRef) -> list:
         try:
             f.seek(ref.offset)

@@ -34,7 +34,8 @@ def add_arguments(parser):
     parser.add_argument('--delay', type=float, default=0.0, metavar='S',
                         help='wait S seconds after creating the publishers (for discovery)')
     parser.add_argument('--wait-for-subscribers', action='store_true',
-                        help=f'start only when every topic has a subscriber (at most {WAIT_TIMEOUT:g} s)')
+                        help=f'start only when every topic played from the bag has a subscriber '
+                             f'(at most {WAIT_TIMEOUT:g} s)')
     parser.add_argument('--recover', action='store_true',
                         help='play the readable part of a truncated or damaged bag')
     parser.add_argument('--ros-args', nargs=argparse.REMAINDER, default=None, dest='ros_args',
@@ -156,7 +157,7 @@ def run(args) -> int:
             raise UserError('no topic of the bag can be played here (message types not installed)')
         clock_pub = node.create_publisher(Clock, '/clock', 10) if synth_clock else None
         if args.wait_for_subscribers:
-            waiting = list(pubs.values()) + ([clock_pub] if clock_pub else [])
+            waiting = list(pubs.values())  # the bag's topics (a made-up /clock may have no subscriber)
             deadline = time.monotonic() + WAIT_TIMEOUT
             while not stop.requested and any(p.get_subscription_count() == 0 for p in waiting):
                 if time.monotonic() > deadline:

@@ -159,6 +159,7 @@ def test_own_reader_returns_every_message_in_order(bag, messages):
     reader = BagReader(bag)
     got = [(m.topic, m.type, m.log_time_ns, m.data) for m in reader.messages()]
     assert got == expected_raw(messages)
+    assert [m.data for m in reader] == [g[3] for g in got]  # iterating the reader: the same
     assert reader.error is None and not reader.recovered
     assert {n: t.count for n, t in reader.topics.items()} == per_topic_counts(messages)
     assert reader.message_count == len(messages)

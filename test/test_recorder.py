@@ -87,6 +87,8 @@ def publisher_main(argv):
     period = 1.0 / args.rate
     start = time.monotonic()
     for i in range(args.count):
+        if stop:
+            return 0
         for topic, pub in pubs.items():
             pub.publish(make_message(TOPICS[topic][0], i))
             sent[topic] += 1
