@@ -28,15 +28,20 @@ class ThrusterAllocation:
         if w.shape != (self.n,) or not (w > 0).all():
             raise ValueError(f'allocation weights: expected {self.n} positive values, got {w.tolist()}')
         self.w_inv = 1.0 / w
+        self._pinvs = {}  # free-thruster subset -> its pseudo-inverse (at most 2^n, computed once each)
         self.pinv = self._weighted_pinv(np.ones(self.n, bool))
 
     def _weighted_pinv(self, free: np.ndarray) -> np.ndarray:
         """(n x 3) map wrench -> forces using only the thrusters in ``free`` (others get zero)."""
-        out = np.zeros((self.n, 3))
-        if free.any():
-            s = np.sqrt(self.w_inv[free])
-            # f = S (B S)^+ tau with S = W^-1/2 minimizes sum w f^2 subject to B f = tau (least squares if not).
-            out[free] = s[:, None] * np.linalg.pinv(self.B[:, free] * s[None, :])
+        key = free.tobytes()
+        out = self._pinvs.get(key)
+        if out is None:
+            out = np.zeros((self.n, 3))
+            if free.any():
+                s = np.sqrt(self.w_inv[free])
+                # f = S (B S)^+ tau, S = W^-1/2: minimizes sum w f^2 subject to B f = tau (least squares if not).
+                out[free] = s[:, None] * np.linalg.pinv(self.B[:, free] * s[None, :])
+            self._pinvs[key] = out
         return out
 
     def allocate(self, wrench) -> tuple[np.ndarray, bool]:
@@ -46,7 +51,7 @@ class ThrusterAllocation:
             return np.zeros(self.n), True
         lim = self.max_force
         f = self.pinv @ tau
-        if np.all(np.abs(f) <= lim):
+        if np.abs(f).max() <= lim:
             return f, False
         fixed = np.zeros(self.n, bool)
         f_fixed = np.zeros(self.n)
@@ -58,4 +63,4 @@ class ThrusterAllocation:
             f_fixed[over] = np.clip(f[over], -lim, lim)
             free = ~fixed
             f = f_fixed + self._weighted_pinv(free) @ (tau - self.B @ f_fixed)
-        return np.clip(f, -lim, lim), True
+        return np.minimum(np.maximum(f, -lim), lim), True

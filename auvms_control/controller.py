@@ -16,29 +16,31 @@ Blocks of the paper's Fig. 2, one name each:
   dM_mu/dt mu_dot is the directional derivative of M_mu(q) along q_dot (central difference of M_mu at
   q +- h q_dot: exact to O(h^2), and it uses the measured rates, not a noisy difference in time).
 * null space (redundancy, SPEC §3): tau = J^T tau_ct + (I - J^T J_bar^T) tau_0 with
-      tau_0 = M a_0 + n,   a_0 = q_ddot_ref + K0 (q_ref - q) + D0 (q_dot_ref - q_dot),
+      tau_0 = M a_0 + n,   a_0 = q_ddot_ref + K0 (q_ref - q) + D0 (q_dot_ref - q_dot) + I0 int(q_ref - q) dt,
   q_ref = [mu_d - r(heading, posture), heading, posture]: the heading at ``reset``, an arm ``posture`` away from
   the stretched-arm singularity, and the vehicle position r(.) behind mu_d that this posture needs (closed-form
   forward kinematics), q_dot_ref = [mu_dot_d, 0, 0, 0], q_ddot_ref = [mu_ddot_d, 0, 0, 0]. So J q_ref ~ mu_d:
   the reference agrees with the task and the projection leaves a_0 nearly whole (a reference on the joints
   alone would mostly look like task motion and be projected away). In the model the closed loop is
   q_ddot = J_bar (mu_ddot_cmd - J_dot q_dot) + (I - J_bar J) a_0: the task is untouched
-  (J_bar^T (I - J^T J_bar^T) = 0) and, near the reference, q_ddot ~ a_0, a PD that damps the vehicle.
+  (J_bar^T (I - J^T J_bar^T) = 0) and, near the reference, q_ddot ~ a_0, a PID that damps the vehicle (the
+  integral, clamped and frozen while saturated, takes up the hull disturbance and current drag that the
+  task-space estimator never sees: they are mostly outside the range of J^T).
   The n in tau_0 matters: without it the uncompensated hull drag drags the null space (heading and arm drift).
 * actuator side (``allocation.ThrusterAllocation``): generalized tau -> body wrench [X, Y, N] = [R(psi)^T
   tau_xy, tau_psi] -> thrusters by the weighted pseudo-inverse of B with saturation; joint torques clipped to
   +-motors.max_torque. The force actually applied is mapped back, tau_ct_applied = J_bar^T tau_applied, for
   the estimator (J_bar^T J^T = I and J_bar^T kills the null-space part).
 
-Variants (``variant``):
+Variants (``variant``), the four of SPEC §3:
 * ``pid``: plain task-space PID, tau = J^T (Kp e + Ki int e + Kd e_dot), no model, no estimator.
 * ``paper_no_estimator``: eq. (10) with tau_dis_hat = 0.
-* ``paper``: eq. (10)-(11) with the corrected estimator, pure (no null-space term whatever ``nullspace``).
-* ``paper_nullspace`` (default): ``paper`` + the null-space term. The default because without it three of the
-  five degrees of freedom are left to drift: the constant yaw disturbance spins the vehicle and the arm
-  wanders towards singular postures.
-``nullspace`` (bool) adds the null-space term to ``pid`` and ``paper_no_estimator`` too (so that the baselines
-differ from the default only in the law) and can turn it off for ``paper_nullspace`` (then = ``paper``).
+* ``paper``: eq. (10)-(11) with the corrected estimator: the paper's pure law, tau = J^T tau_ct.
+* ``paper_nullspace`` (default): ``paper`` + the null-space term. The default because the pure law leaves three
+  of the five degrees of freedom to drift: the disturbance on the hull is mostly outside the range of J^T, so
+  the vehicle is pushed and turned away until the arm reaches its workspace boundary.
+``nullspace: true`` adds the same null-space term to the other three as well (ablation: the baselines with the
+default's redundancy resolution; ``paper`` + nullspace = ``paper_nullspace``).
 
 Robustness: a non-finite or wrongly shaped input, or a numerical failure, holds the last safe output (zeros
 before the first one), leaves the internal state untouched and is counted in ``stats``.
@@ -56,6 +58,7 @@ from auvms_sim.params import (ParamError, PlantParams, _b, _f, _s, _v, from_dict
 
 from .allocation import ThrusterAllocation
 from .estimator import FORMS, UncertaintyEstimator
+from .task_model import ModelTerms, TaskModel  # noqa: F401 (ModelTerms: re-exported for the tools)
 
 VARIANTS = ('pid', 'paper_no_estimator', 'paper', 'paper_nullspace')
 ESTIMATOR_VARIANTS = ('paper', 'paper_nullspace')
@@ -69,9 +72,9 @@ class ControllerParams:
     variant: str = _s('paper_nullspace', VARIANTS, 'control law, see the module docstring')
     rate: float = _f(200.0, 'pos', 'Hz, control rate (the output is held in between)')
     model_scale: float = _f(0.8, 'pos', "controller's model = this x every inertial and hydrodynamic parameter")
-    gamma: list = _v([3.0, 3.0], None, None, 'Gamma, 1/s (SPD)')
-    kc: list = _v([10.0, 10.0], None, None, 'Kc, 1/s (SPD)')
-    ko: list = _v([20.0, 20.0], None, None, 'Ko, estimator bandwidth 1/s (SPD)')
+    gamma: list = _v([2.0, 2.0], None, None, 'Gamma, 1/s (SPD)')
+    kc: list = _v([3.0, 3.0], None, None, 'Kc, 1/s (SPD)')
+    ko: list = _v([40.0, 40.0], None, None, 'Ko, estimator bandwidth 1/s (SPD)')
     pid_kp: list = _v([400.0, 400.0], None, None, 'pid variant: N/m (SPD)')
     pid_ki: list = _v([400.0, 400.0], None, None, 'pid variant: N/(m s) (SPD)')
     pid_kd: list = _v([100.0, 100.0], None, None, 'pid variant: N s/m (SPD)')
@@ -79,10 +82,12 @@ class ControllerParams:
     estimator: str = _s('corrected', FORMS, "eta_dot: corrected (SPEC §3); printed/no_mdot only to show why")
     estimate_limit: float = _f(500.0, 'pos', 'N, |tau_dis_hat| is clamped to this')
     initial_estimate: float = _f(5.0, 'nonneg', 'N, initial tau_dis_hat uniform in +-this (seeded)')
-    nullspace: bool = _b(True, 'null-space term (ignored by variant paper, which is the pure law)')
+    nullspace: bool = _b(False, 'add the null-space term to pid, paper_no_estimator, paper (ablation)')
     posture: list = _v([0.6, -1.2], 2, None, 'rad, arm posture held in the null space')
-    nullspace_stiffness: list = _v([4.0, 4.0, 4.0, 4.0, 4.0], 5, 'nonneg', '1/s^2 on x, y, psi, theta1, theta2')
-    nullspace_damping: list = _v([4.0, 4.0, 4.0, 4.0, 4.0], 5, 'nonneg', '1/s on x, y, psi, theta1, theta2')
+    nullspace_stiffness: list = _v([2.0, 2.0, 2.0, 2.0, 2.0], 5, 'nonneg', '1/s^2 on x, y, psi, theta1, theta2')
+    nullspace_damping: list = _v([8.0, 8.0, 8.0, 8.0, 8.0], 5, 'nonneg', '1/s on x, y, psi, theta1, theta2')
+    nullspace_integral: list = _v([1.0, 1.0, 1.0, 1.0, 1.0], 5, 'nonneg', '1/s^3 on x, y, psi, theta1, theta2')
+    nullspace_integral_limit: float = _f(0.2, 'pos', 'm s or rad s, clamp of each component of int(q_ref - q)')
     allocation_weights: list = _v([1.0, 1.0, 1.0, 1.0], 4, 'pos', 'weights of the thrusters in the pseudo-inverse')
     max_gap: float = _f(0.1, 'pos', 's, the longest gap between updates that is integrated (stale input)')
 
@@ -99,7 +104,7 @@ class ControllerParams:
 
     @property
     def uses_nullspace(self) -> bool:
-        return self.nullspace and self.variant != 'paper'
+        return self.nullspace or self.variant == 'paper_nullspace'
 
 
 def gain_matrix(values, key: str = 'gain') -> np.ndarray:
@@ -153,6 +158,10 @@ def control_norm(applied_wrench, joint_torques) -> np.ndarray:
                           axis=-1)
 
 
+def _clamp(x: np.ndarray, limit: float) -> np.ndarray:
+    return np.minimum(np.maximum(x, -limit), limit)
+
+
 def _wrap(a: float) -> float:
     return (a + math.pi) % (2.0 * math.pi) - math.pi
 
@@ -160,12 +169,12 @@ def _wrap(a: float) -> float:
 class TaskSpaceController:
     """The controller core. ``reset`` then ``update`` at ``params.rate``; see the module docstring."""
 
-    MDOT_STEP = 1e-4  # s: q +- h q_dot for dM_mu/dt
-
     def __init__(self, params: ControllerParams, plant: PlantParams):
         params.check('controller.')
         self.params = params
         self.model = AUVMSModel(plant.model.scaled(params.model_scale))
+        self.task = TaskModel(self.model, plant.simulation.backend)
+        self.terms = self.task.terms
         self.period = 1.0 / params.rate
         self.allocation = ThrusterAllocation(thruster_matrix(plant.thrusters), plant.thrusters.max_force,
                                              params.allocation_weights)
@@ -177,6 +186,7 @@ class TaskSpaceController:
         self.estimator = UncertaintyEstimator(params.gain('ko'), params.estimator, params.estimate_limit)
         self.K0 = np.array(params.nullspace_stiffness, float)
         self.D0 = np.array(params.nullspace_damping, float)
+        self.I0 = np.array(params.nullspace_integral, float)
         self.stats = {'updates': 0, 'held': 0, 'nonfinite_input': 0, 'bad_shape': 0, 'numerical_failure': 0,
                       'saturated': 0}
         self.last_reason = None
@@ -190,34 +200,15 @@ class TaskSpaceController:
         a = self.params.initial_estimate
         self.estimator.reset(rng.uniform(-a, a, 2) if self.params.has_estimator else np.zeros(2))
         self.integral = np.zeros(2)
+        self.ns_integral = np.zeros(NQ)
         self.t_prev = None
         self.last = ControlOutput()
         self.last.held = True
 
     # --- model ------------------------------------------------------------------------------------------------
-    def _task_inertia(self, q):
-        """(M, J, M^-1 J^T, M_mu) at q."""
-        M = self.model.mass_matrix(q)
-        _, J, _ = self.model.task_kinematics(q, np.zeros(NQ))
-        X = np.linalg.solve(M, J.T)
-        return M, J, X, np.linalg.inv(J @ X)
-
-    def task_model(self, q, qd):
-        """Everything the law needs from the model at (q, q_dot)."""
-        m = self.model
-        M = m.mass_matrix(q)
-        n = m.bias(q, qd)
-        mu, J, jdqd = m.task_kinematics(q, qd)
-        X = np.linalg.solve(M, J.T)              # M^-1 J^T
-        M_mu = np.linalg.inv(J @ X)
-        M_mu = 0.5 * (M_mu + M_mu.T)
-        N_mu = M_mu @ (X.T @ n - jdqd)
-        J_bar = X @ M_mu                         # dynamically consistent generalized inverse (5x2)
-        h = self.MDOT_STEP
-        Mp = self._task_inertia(q + h * qd)[3]
-        Mm = self._task_inertia(q - h * qd)[3]
-        Mdot = (Mp - Mm) / (2.0 * h)
-        return dict(M=M, n=n, J=J, mu=mu, mu_dot=J @ qd, M_mu=M_mu, N_mu=N_mu, J_bar=J_bar, Mdot=Mdot)
+    def task_model(self, q, qd) -> dict:
+        """Everything the law needs from the model at (q, q_dot) (see ``task_model``)."""
+        return self.task.evaluate(q, qd)
 
     # --- the law ----------------------------------------------------------------------------------------------
     def update(self, t, q, qd, mu_d, mud_d, mudd_d) -> ControlOutput:
@@ -231,7 +222,7 @@ class TaskSpaceController:
         shapes = [(NQ,), (NQ,), (2,), (2,), (2,)]
         if any(a.shape != s for a, s in zip(arrays, shapes)):
             return self._hold('bad_shape', f'input shapes {[a.shape for a in arrays]}, expected {shapes}')
-        if not math.isfinite(t) or not all(np.isfinite(a).all() for a in arrays):
+        if not math.isfinite(t) or not np.isfinite(np.concatenate(arrays)).all():
             return self._hold('nonfinite_input', 'non-finite input')
         q, qd, mu_d, mud_d, mudd_d = arrays
         est = self.estimator
@@ -239,8 +230,8 @@ class TaskSpaceController:
         try:
             with np.errstate(over='raise', invalid='raise', divide='raise'):
                 out, commit = self._compute(t, q, qd, mu_d, mud_d, mudd_d)
-            values = [out.thrusters, out.joint_torques, out.body_wrench, out.tau_ct, out.tau_dis_hat]
-            if not all(np.isfinite(v).all() for v in values):
+            values = (out.thrusters, out.joint_torques, out.body_wrench, out.tau_ct, out.tau_dis_hat)
+            if not np.isfinite(np.concatenate(values)).all():
                 raise FloatingPointError('non-finite output')
         except (np.linalg.LinAlgError, FloatingPointError, ValueError) as exc:
             est.eta, est.eta_dot, est.tau_hat = saved
@@ -274,7 +265,7 @@ class TaskSpaceController:
         step = dt * e
         if self.last.saturated:
             step = np.where(step * self.integral > 0, 0.0, step)
-        integral = np.clip(self.integral + step, -p.integral_limit, p.integral_limit)
+        integral = _clamp(self.integral + step, p.integral_limit)
 
         # Estimator: advance eta over the time the last output was held, then read the estimate.
         est = self.estimator
@@ -294,12 +285,18 @@ class TaskSpaceController:
             # Reference configuration: heading and posture held, the vehicle where that posture puts the end
             # effector on mu_d (so J q_ref ~ mu_d: the reference agrees with the task and the projection keeps it).
             q_ref = np.array([0.0, 0.0, self.heading, *p.posture])
-            q_ref[:2] = mu_d - self.model.end_effector(q_ref)  # vehicle origin -> end effector at that posture
+            qd_zero = np.zeros(NQ)
+            q_ref[:2] = mu_d - self.terms.kinematics(q_ref, qd_zero)[0]  # vehicle -> end effector at that posture
             dq = q_ref - q
             dq[2] = _wrap(dq[2])
             qd_ref = np.array([mud_d[0], mud_d[1], 0.0, 0.0, 0.0])
             qdd_ref = np.array([mudd_d[0], mudd_d[1], 0.0, 0.0, 0.0])
-            a_0 = qdd_ref + self.K0 * dq + self.D0 * (qd_ref - qd)
+            ns_step = dt * dq
+            if self.last.saturated:
+                ns_step = np.where(ns_step * self.ns_integral > 0, 0.0, ns_step)
+            lim = p.nullspace_integral_limit
+            ns_integral = _clamp(self.ns_integral + ns_step, lim)
+            a_0 = qdd_ref + self.K0 * dq + self.D0 * (qd_ref - qd) + self.I0 * ns_integral
             tau_0 = tm['M'] @ a_0 + tm['n']
             tau = tau + tau_0 - J.T @ (J_bar.T @ tau_0)
 
@@ -307,8 +304,8 @@ class TaskSpaceController:
         c, s = math.cos(q[2]), math.sin(q[2])
         wrench = np.array([c * tau[0] + s * tau[1], -s * tau[0] + c * tau[1], tau[2]])
         f, sat_f = self.allocation.allocate(wrench)
-        tj = np.clip(tau[3:], -self.max_torque, self.max_torque)
-        sat = sat_f or bool(np.any(np.abs(tau[3:]) > self.max_torque))
+        tj = _clamp(tau[3:], self.max_torque)
+        sat = sat_f or bool(np.abs(tau[3:]).max() > self.max_torque)
         applied = self.allocation.B @ f
         tau_applied = self.model.generalized_input(q, applied, tj)
         tau_ct_applied = J_bar.T @ tau_applied
@@ -321,6 +318,8 @@ class TaskSpaceController:
 
         def commit():
             self.integral = integral
+            if p.uses_nullspace:
+                self.ns_integral = ns_integral
             self.t_prev = t
 
         return out, commit

@@ -33,6 +33,7 @@ from auvms_sim.plant import Plant
 
 from .cli import UserError
 from .controller import VARIANTS, TaskSpaceController, control_norm, controller_params
+from .task_model import ModelTerms
 from .trajectory import Trajectory, trajectory_params
 
 SETTLE_TIME = 10.0        # s: the figures after the initial transient
@@ -74,21 +75,20 @@ def tracking_metrics(t, error, control_norm, tau_dis_hat=None, tau_dis=None, set
     return out
 
 
-def lumped_disturbance(ctrl: TaskSpaceController, plant: Plant, thrust_cmd, torque_cmd) -> np.ndarray:
-    """tau_dis = M_mu_hat mu_ddot + N_mu_hat - J_bar^T tau_cmd at the plant's true state (noise-free)."""
+def lumped_disturbance(ctrl: TaskSpaceController, plant: Plant, truth: ModelTerms, thrust_cmd,
+                       torque_cmd) -> np.ndarray:
+    """tau_dis = M_mu_hat mu_ddot + N_mu_hat - J_bar^T tau_cmd at the plant's true state (noise-free).
+
+    ``truth``: ModelTerms of ``plant.model`` (the true dynamics, for mu_ddot with the actual actuator forces).
+    """
     s = plant.state
-    truth = plant.model
-    tau_actual = truth.generalized_input(s.q, plant.B @ s.thrust, s.joint_torque)
-    qdd = truth.forward_dynamics(s.q, s.qd, tau_actual)
-    m = ctrl.model
-    M = m.mass_matrix(s.q)
-    _, J, jdqd = m.task_kinematics(s.q, s.qd)
-    X = np.linalg.solve(M, J.T)
-    M_mu = np.linalg.inv(J @ X)
-    N_mu = M_mu @ (X.T @ m.bias(s.q, s.qd) - jdqd)
-    tau_cmd = m.generalized_input(s.q, ctrl.allocation.B @ thrust_cmd, torque_cmd)
-    tau_ct_applied = M_mu @ (X.T @ tau_cmd)  # J_bar^T tau
-    return M_mu @ (J @ qdd + jdqd) + N_mu - tau_ct_applied
+    tau_actual = plant.model.generalized_input(s.q, plant.B @ s.thrust, s.joint_torque)
+    M_true, n_true = truth.mass_bias(s.q, s.qd)
+    qdd = np.linalg.solve(M_true, tau_actual + plant.model.generalized_disturbance(s.q) - n_true)
+    tm = ctrl.task.evaluate(s.q, s.qd, with_mdot=False)
+    tau_cmd = ctrl.model.generalized_input(s.q, ctrl.allocation.B @ thrust_cmd, torque_cmd)
+    tau_ct_applied = tm['J_bar'].T @ tau_cmd
+    return tm['M_mu'] @ (tm['J'] @ qdd + tm['jdqd']) + tm['N_mu'] - tau_ct_applied
 
 
 def _scenario(scenario):
@@ -133,20 +133,21 @@ def run_closed_loop(scenario='auvms.yaml', variant: str | None = None, duration:
     times = np.arange(n) * sub * plant.dt
     mu_d, mud_d, mudd_d = traj.sample_many(times)
     est = cp.has_estimator
+    truth = ModelTerms(plant.model, pp.simulation.backend)
     S = {k: np.zeros((n, w)) for k, w in (('mu', 2), ('error', 2), ('error_measured', 2), ('thrusters', 4),
                                           ('joint_torques', 2), ('tau_dis_hat', 2), ('tau_dis', 2), ('q', 5))}
     S['control_norm'] = np.zeros(n)
     wall = time.perf_counter()
     for k in range(n):
         out = ctrl.update(meas.t, meas.q, meas.qd, mu_d[k], mud_d[k], mudd_d[k])
-        mu = plant.model.end_effector(plant.state.q)
+        mu = truth.kinematics(plant.state.q, plant.state.qd)[0]
         S['mu'][k], S['error'][k], S['error_measured'][k] = mu, mu_d[k] - mu, out.error
         S['thrusters'][k], S['joint_torques'][k], S['tau_dis_hat'][k] = out.thrusters, out.joint_torques, \
             out.tau_dis_hat
         S['control_norm'][k] = control_norm(out.applied_wrench, out.joint_torques)[0]
         S['q'][k] = plant.state.q
         if est:
-            S['tau_dis'][k] = lumped_disturbance(ctrl, plant, out.thrusters, out.joint_torques)
+            S['tau_dis'][k] = lumped_disturbance(ctrl, plant, truth, out.thrusters, out.joint_torques)
         if k + 1 < n:
             meas, _ = plant.advance(out.thrusters, out.joint_torques, sub)
     wall = time.perf_counter() - wall
@@ -173,6 +174,8 @@ def add_arguments(parser) -> None:
     parser.add_argument('--json', metavar='FILE', default=None, help='write {variant: metrics} to FILE')
     parser.add_argument('--variants', nargs='+', default=list(VARIANTS), metavar='V',
                         help=f'variants to run (default all: {" ".join(VARIANTS)})')
+    parser.add_argument('--nullspace', action='store_true',
+                        help='ablation: give every variant the null-space term (reported as VARIANT+nullspace)')
 
 
 def _fmt(v, scale=1.0, spec='.2f'):
@@ -200,12 +203,13 @@ def run(args) -> int:
         raise UserError(f'unknown variant {unknown[0]!r} (known: {", ".join(VARIANTS)})')
     data = _scenario(args.scenario)
     results = {}
+    overrides = {'nullspace': True} if getattr(args, 'nullspace', False) else None
     for v in args.variants:
-        print(f'auvms evaluate: {v} ...', file=sys.stderr, flush=True)
-        r = run_closed_loop(data, v, args.duration, args.seed)
-        results[v] = r['metrics']
-        m = r['metrics']
-        print(f'auvms evaluate: {v}: rms {_fmt(m["rms_error_m"], 1e3, ".3f")} mm '
+        name = v + '+nullspace' if overrides and v != 'paper_nullspace' else v
+        print(f'auvms evaluate: {name} ...', file=sys.stderr, flush=True)
+        r = run_closed_loop(data, v, args.duration, args.seed, overrides)
+        results[name] = m = r['metrics']
+        print(f'auvms evaluate: {name}: rms {_fmt(m["rms_error_m"], 1e3, ".3f")} mm '
               f'({m["real_time_factor"]:.1f}x real time)', file=sys.stderr, flush=True)
     print(format_table(results))
     if any('disturbance_estimate_error' in m for m in results.values()):

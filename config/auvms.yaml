@@ -75,9 +75,9 @@
       variant: paper_nullspace  # pid | paper_no_estimator | paper | paper_nullspace
       rate: 200.0               # Hz
       model_scale: 0.8          # the controller's model: 80 % of every inertial and hydrodynamic parameter
-      gamma: [3.0, 3.0]         # Gamma, 1/s; 2x2 gains: [a, b] = diag, or [a, b, c, d] row-major (SPD)
-      kc: [10.0, 10.0]          # Kc, 1/s
-      ko: [20.0, 20.0]          # Ko, 1/s (estimator bandwidth)
+      gamma: [2.0, 2.0]         # Gamma, 1/s; 2x2 gains: [a, b] = diag, or [a, b, c, d] row-major (SPD)
+      kc: [3.0, 3.0]            # Kc, 1/s
+      ko: [40.0, 40.0]          # Ko, 1/s (estimator bandwidth)
       pid_kp: [400.0, 400.0]    # pid variant: N/m
       pid_ki: [400.0, 400.0]    # N/(m s)
       pid_kd: [100.0, 100.0]    # N s/m
@@ -85,9 +85,11 @@
       estimator: corrected      # corrected (SPEC 3) | printed | no_mdot (the latter two only to show why)
       estimate_limit: 500.0     # N, clamp of |tau_dis_hat|
       initial_estimate: 5.0     # N, random initial tau_dis_hat in +-this (seeded by simulation.seed)
-      nullspace: true           # null-space term (variant paper is always without)
+      nullspace: false          # true: add the null-space term to pid, paper_no_estimator, paper too (ablation)
       posture: [0.6, -1.2]      # rad, arm posture held in the null space
-      nullspace_stiffness: [4.0, 4.0, 4.0, 4.0, 4.0]  # 1/s^2 on x, y, psi, theta1, theta2
-      nullspace_damping: [4.0, 4.0, 4.0, 4.0, 4.0]    # 1/s
+      nullspace_stiffness: [2.0, 2.0, 2.0, 2.0, 2.0]  # 1/s^2 on x, y, psi, theta1, theta2
+      nullspace_damping: [8.0, 8.0, 8.0, 8.0, 8.0]    # 1/s
+      nullspace_integral: [1.0, 1.0, 1.0, 1.0, 1.0]   # 1/s^3
+      nullspace_integral_limit: 0.2                   # m s, rad s: clamp of int(q_ref - q)
       allocation_weights: [1.0, 1.0, 1.0, 1.0]
       max_gap: 0.1              # s, longest gap between updates that is integrated
