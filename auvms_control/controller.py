@@ -5,7 +5,8 @@ Blocks of the paper's Fig. 2, one name each:
 * model (``self.model``): the same ``AUVMSModel`` class as the plant, built from
   ``plant.model.scaled(model_scale)`` (paper: 80 % of every inertial and hydrodynamic parameter); it knows no
   friction, current, disturbance or actuator lag. Task-space model, mu = [x_t, y_t] (end effector, world):
-      M_mu = (J M^-1 J^T)^-1,   N_mu = M_mu (J M^-1 n - J_dot q_dot),   J_bar = M^-1 J^T M_mu.
+      M_mu = (J M^-1 J^T)^-1,   N_mu = M_mu (J M^-1 n - J_dot q_dot),   J_bar = M^-1 J^T M_mu
+  (``task_model``: one compiled call on the plant's kernel, or NumPy on the reference model).
 * state comparator: mu_tilde = mu_d - mu, its rate, and its integral (anti-windup: clamped to
   +-integral_limit and not grown while the actuators saturate).
 * feed-forward control: mu_ddot_r = mu_ddot_d + 2 Gamma mu_tilde_dot + Gamma^2 mu_tilde.
@@ -26,7 +27,7 @@ Blocks of the paper's Fig. 2, one name each:
   (J_bar^T (I - J^T J_bar^T) = 0) and, near the reference, q_ddot ~ a_0, a PID that damps the vehicle (the
   integral, clamped and frozen while saturated, takes up the hull disturbance and current drag that the
   task-space estimator never sees: they are mostly outside the range of J^T).
-  The n in tau_0 matters: without it the uncompensated hull drag drags the null space (heading and arm drift).
+  The n in tau_0 compensates the (modelled) hull drag of that motion, which would otherwise drag the null space.
 * actuator side (``allocation.ThrusterAllocation``): generalized tau -> body wrench [X, Y, N] = [R(psi)^T
   tau_xy, tau_psi] -> thrusters by the weighted pseudo-inverse of B with saturation; joint torques clipped to
   +-motors.max_torque. The force actually applied is mapped back, tau_ct_applied = J_bar^T tau_applied, for
@@ -41,6 +42,11 @@ Variants (``variant``), the four of SPEC §3:
   the vehicle is pushed and turned away until the arm reaches its workspace boundary.
 ``nullspace: true`` adds the same null-space term to the other three as well (ablation: the baselines with the
 default's redundancy resolution; ``paper`` + nullspace = ``paper_nullspace``).
+
+Tuning (paper scenario, ``auvms evaluate``): Gamma = 2, Kc = 3, Ko = 40 at 200 Hz. The task error is set by the
+thruster lag and joint friction (stick-slip of the held posture); the estimate's error by sensor noise, which
+reaches tau_ct through M_mu (2 Gamma + Kc) mu_tilde_dot: lower Gamma and Kc keep the estimate within ~6 % at the
+same ~1 mm RMS that Gamma = 3, Kc = 10 gives, and Ko = 40 rather than 20 follows the friction steps faster.
 
 Robustness: a non-finite or wrongly shaped input, or a numerical failure, holds the last safe output (zeros
 before the first one), leaves the internal state untouched and is counted in ``stats``.
@@ -204,6 +210,15 @@ class TaskSpaceController:
         self.t_prev = None
         self.last = ControlOutput()
         self.last.held = True
+
+    def continue_from(self, old: 'TaskSpaceController') -> None:
+        """Carry on ``old``'s run with this controller's parameters (a parameter change at run time): time,
+        heading, integrators, last output, counters and, when both have one, the estimator state."""
+        for attr in ('heading', 'integral', 'ns_integral', 't_prev', 'last', 'stats', 'last_reason'):
+            setattr(self, attr, getattr(old, attr))
+        if self.params.has_estimator and old.params.has_estimator:
+            e, o = self.estimator, old.estimator
+            e.initial, e.eta, e.eta_dot, e.tau_hat = o.initial, o.eta, o.eta_dot, o.tau_hat
 
     # --- model ------------------------------------------------------------------------------------------------
     def task_model(self, q, qd) -> dict:

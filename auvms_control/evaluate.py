@@ -195,6 +195,31 @@ def format_table(results: dict) -> str:
     return '\n'.join(lines)
 
 
+def target_check(results: dict, default: str = 'paper_nullspace') -> list[str]:
+    """Lines comparing the default variant with the figures of SPEC §8 (only those the results can show)."""
+    m = results.get(default)
+    if m is None:
+        return []
+    checks = []
+
+    def add(label, value, ok):
+        checks.append(f'{label} {value} ({"ok" if ok else "MISSED"})')
+
+    conv, rms = m['convergence_time_s'], m['rms_error_m']
+    add('converges below 1 cm by', _fmt(conv, 1.0, '.2f') + ' s <= 5 s', conv is not None and conv <= 5.0)
+    if rms is not None:
+        add('rms after 10 s', f'{rms * 1e3:.3f} mm <= 5 mm', rms <= 5e-3)
+    d = m.get('disturbance_estimate_error')
+    if d is not None:
+        add('disturbance estimate error', f'{d * 100:.1f} % <= 10 %', d <= 0.10)
+    for base, factor in (('paper_no_estimator', 3.0), ('pid', 5.0)):
+        b = results.get(base)
+        if b is not None and rms and b['rms_error_m'] is not None:
+            ratio = b['rms_error_m'] / rms
+            add(f'rms {base} / {default}', f'{ratio:.1f}x >= {factor:g}x', ratio >= factor)
+    return [f'SPEC 8, {default}: ' + '; '.join(checks)] if checks else []
+
+
 def run(args) -> int:
     if args.duration is not None and not (args.duration > 0 and math.isfinite(args.duration)):
         raise UserError(f'--duration must be a positive number of seconds, got {args.duration}')
@@ -212,6 +237,8 @@ def run(args) -> int:
         print(f'auvms evaluate: {name}: rms {_fmt(m["rms_error_m"], 1e3, ".3f")} mm '
               f'({m["real_time_factor"]:.1f}x real time)', file=sys.stderr, flush=True)
     print(format_table(results))
+    for line in target_check(results):
+        print(line)
     if any('disturbance_estimate_error' in m for m in results.values()):
         print('dist err: tau_dis from the true (noise-free) state; the estimate from the noisy measurements')
     if args.json:

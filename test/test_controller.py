@@ -253,3 +253,22 @@ def test_ideal_scenario_tracks_below_0_1_mm(model_scale):
     m = tracking_metrics(r['t'], r['error'], r['control_norm'], settle_time=10.0)
     assert m['max_error_m'] < 1e-4
     assert r['metrics']['held_outputs'] == 0
+
+
+def test_continue_from_carries_the_run_over_to_new_parameters():
+    """A parameter change at run time (the node): the new controller continues the old one's run exactly."""
+    pp = plant_params()
+    plant = Plant(pp)
+    meas = plant.reset()
+    old = TaskSpaceController(ControllerParams(), pp)
+    old.reset(meas.q, 1)
+    traj = Trajectory(trajectory_params(), plant.model.end_effector(meas.q))
+    for _ in range(300):
+        out = old.update(meas.t, meas.q, meas.qd, *traj.sample(meas.t))
+        meas, _ = plant.advance(out.thrusters, out.joint_torques, 5)
+    new = TaskSpaceController(ControllerParams(), pp)
+    new.continue_from(old)
+    a = old.update(meas.t, meas.q, meas.qd, *traj.sample(meas.t))
+    b = new.update(meas.t, meas.q, meas.qd, *traj.sample(meas.t))
+    assert np.array_equal(a.thrusters, b.thrusters) and np.array_equal(a.tau_dis_hat, b.tau_dis_hat)
+    assert np.abs(old.ns_integral).max() > 0  # the null-space integral was carried, not restarted
