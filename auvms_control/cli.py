@@ -54,4 +54,7 @@ def main(argv=None):
 
 
 if __name__ == '__main__':
-    sys.exit(main())
+    # Run as `python -m auvms_control.cli`: call the importable module's main so that its UserError is the one
+    # the subcommands raise (this file is then loaded twice, as __main__ and as auvms_control.cli).
+    from auvms_control.cli import main as _main
+    sys.exit(_main())

@@ -15,3 +15,5 @@ sensors:
   joint_position_noise: 0.0
   joint_velocity_noise: 0.0
   time_constant: 0.0
+controller:
+  model_scale: 1.0              # the controller's model is exact
