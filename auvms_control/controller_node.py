@@ -29,7 +29,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from auvms_sim import conversions as cv
 from auvms_sim.nodeutil import TypedParameters, defaults_of, field_docs, run_node, usage_text
-from auvms_sim.params import PLANT_SECTIONS, PlantParams, _b, _f, from_dict
+from auvms_sim.params import PLANT_SECTIONS, PlantParams, _b, _f, _i, from_dict
 
 from .controller import ControllerParams, TaskSpaceController
 from .trajectory import sampler_from_msg
@@ -44,6 +44,7 @@ class ControllerNodeParams:
                                          'false: zero commands / hold the last point')
     state_timeout: float = _f(0.5, 'pos', 'wall s without a state after which zero commands are published once')
     diagnostics_period: float = _f(1.0, 'pos', 'wall s between /diagnostics messages')
+    qos_depth: int = _i(10, 'pos', 'keep-last depth of the state and command topics')
 
 
 @dataclass
@@ -66,6 +67,8 @@ def frozen_reason(name: str) -> str | None:
         return "cannot change at runtime: the controller's model is built from it at start (restart the controller)"
     if name == 'controller.rate':
         return 'cannot change at runtime: the control period is fixed for a run'
+    if name == 'qos_depth':
+        return 'cannot change at runtime: the topics are created with it at start'
     return None
 
 
@@ -131,7 +134,8 @@ class ControllerNode(Node):
         self.ctrl = TaskSpaceController(self.cfg.controller, self.cfg.plant)
         self.seed = self.cfg.plant.simulation.seed
 
-        qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+        qos = QoSProfile(depth=self.cfg.node.qos_depth, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.VOLATILE)
         traj_qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                               durability=DurabilityPolicy.TRANSIENT_LOCAL)
         pub = self.create_publisher

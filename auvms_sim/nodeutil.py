@@ -142,6 +142,20 @@ class TypedParameters:
             self.on_change(self.current(), mine)
 
 
+def make_executor():
+    """rclpy's EventsExecutor when AUVMS_EXECUTOR is not 'single' (several times less overhead per callback than
+    the SingleThreadedExecutor, which rebuilds its wait set each time), else the SingleThreadedExecutor."""
+    import os
+    from rclpy.executors import SingleThreadedExecutor
+    if os.environ.get('AUVMS_EXECUTOR', 'events') != 'single':
+        try:
+            from rclpy.experimental import EventsExecutor
+            return EventsExecutor()
+        except ImportError:
+            pass
+    return SingleThreadedExecutor()
+
+
 def sim_time_args(argv):
     """argv with ``use_sim_time:=true`` given first, so that the user's own -p use_sim_time wins."""
     return [argv[0], '--ros-args', '-p', 'use_sim_time:=true', '--', *argv[1:]]
@@ -182,7 +196,7 @@ def run_node(make_node: Callable[[], object], argv=None, usage: str = '', prog: 
         except ParamError as exc:
             print(f'{prog}: bad parameter {exc.key}: {exc.reason}', file=sys.stderr)
             return EXIT_BAD_PARAMS
-        executor = SingleThreadedExecutor()
+        executor = make_executor()
         executor.add_node(node)
         while rclpy.ok() and not node.finished and not stop:
             executor.spin_once(timeout_sec=0.1)

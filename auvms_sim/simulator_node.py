@@ -34,7 +34,7 @@ from visualization_msgs.msg import MarkerArray
 
 from . import conversions as cv
 from .nodeutil import TypedParameters, defaults_of, field_docs, run_node, usage_text
-from .params import PLANT_SECTIONS, ParamError, PlantParams, _f, _s, from_dict
+from .params import PLANT_SECTIONS, ParamError, PlantParams, _f, _i, _s, from_dict
 from .plant import Plant
 
 NODE_NAME = 'simulator'
@@ -52,6 +52,8 @@ class SimulatorNodeParams:
     lockstep_timeout: float = _f(0.5, 'pos', 'lockstep: wall s without an answer before the state is re-sent')
     markers_period: float = _f(0.1, 'nonneg', 'sim s between MarkerArray messages; 0 = none')
     diagnostics_period: float = _f(1.0, 'pos', 'wall s between /diagnostics messages')
+    qos_depth: int = _i(10, 'pos', 'keep-last depth of the publishers and subscriptions (observers that fall '
+                                   'behind a lockstep run by more than this lose messages)')
 
 
 def _controller_rate_default() -> float:
@@ -99,6 +101,8 @@ def frozen_reason(name: str) -> str | None:
         return 'cannot change at runtime: the plant is built from it at start (restart the simulator)'
     if name == 'controller.rate':
         return 'cannot change at runtime: the control period is fixed for a run'
+    if name == 'qos_depth':
+        return 'cannot change at runtime: the topics are created with it at start'
     return None
 
 
@@ -151,7 +155,8 @@ class SimulatorNode(Node):
         self.hull = (v.length, v.width, v.height)
         self.link_radii = list(cfg.plant.model.arm.link_radii)
 
-        qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+        qos = QoSProfile(depth=cfg.node.qos_depth, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.VOLATILE)
         pub = self.create_publisher
         self.pub_clock = pub(Clock, '/clock', qos)
         self.pub_js = pub(JointState, 'joint_states', qos)
@@ -303,13 +308,14 @@ class SimulatorNode(Node):
 
     # --- publishing -----------------------------------------------------------------------------------------
     def _publish_state(self):
-        """/clock, then the measured state (what the controller waits for), then ground truth and markers."""
+        """The measured state first (what the controller waits for: it computes while the rest goes out), then
+        /clock, ground truth and markers."""
         m, s = self.measurement, self.plant.state
         t = s.t
-        self.pub_clock.publish(cv.clock_msg(t))
         self.pub_odom.publish(cv.odometry_msg(t, m.q, m.nu, self.pose_var, self.twist_var))
         self.pub_js.publish(cv.arm_state_msg(t, m.q, m.qd, s.joint_torque))
         self.last_publish_wall = time.monotonic()
+        self.pub_clock.publish(cv.clock_msg(t))
         if self.pub_ee.get_subscription_count():
             self.pub_ee.publish(cv.end_effector_msg(t, m.q, self.model.end_effector(m.q)))
         if self.pub_gt_odom.get_subscription_count():

@@ -179,11 +179,14 @@ def _closed_loop(spawn, tmp_path, tag, duration, seed):
     until = int(round(duration * 1e9))
     listener, out = _listener(spawn, tmp_path, f'listener-{tag}', until)
     common = {'simulation.seed': seed}
-    sim = _node(spawn, 'simulator', overrides={**common, 'duration': duration, 'mode': 'lockstep',
+    deep = {'qos_depth': 500}  # the listener may fall behind the loop for a moment: it must not lose a state
+    sim = _node(spawn, 'simulator', overrides={**common, **deep, 'duration': duration, 'mode': 'lockstep',
                                                 'lockstep_timeout': 0.2}, proc_name=f'simulator-{tag}')
     _matched(listener)
-    traj = _node(spawn, 'trajectory', overrides=common, proc_name=f'trajectory-{tag}')
-    ctrl = _node(spawn, 'controller', overrides=common, proc_name=f'controller-{tag}')
+    # A long horizon: the trajectory node may match /clock only seconds after its first message.
+    traj = _node(spawn, 'trajectory', overrides={**common, 'trajectory.horizon': 10.0},
+                 proc_name=f'trajectory-{tag}')
+    ctrl = _node(spawn, 'controller', overrides={**common, **deep}, proc_name=f'controller-{tag}')
     assert _wait_exit(sim, 55) == 0
     assert _wait_exit(listener, 30) == 0, 'the listener missed the end of the run'
     for p in (ctrl, traj):

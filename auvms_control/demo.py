@@ -1,0 +1,480 @@
+"""`auvms demo`: the paper's uncertain-condition scenario as real ROS nodes, in lockstep by default.
+
+    auvms demo [--duration S] [--seed N] [--out DIR] [--free-run] [--scenario FILE] [--variant V]
+
+The launcher (auvms_control.launch) starts simulator, controller and trajectory (and the recorder, when it is
+built) as separate processes in /auvms with the scenario as their parameter file. This process runs a small
+monitor node that counts the messages of every contract topic, shows progress on stderr (sim time / duration,
+real-time factor) and keeps the series the figures need: the true end effector (ground truth), the desired one
+(the controller's tracking error + the measured end effector it was computed from), the commands and the
+disturbance estimate, at each state stamp. At the end it writes DIR/metrics.json: the keys of `auvms evaluate`
+for the run's variant (the same ``tracking_metrics``), plus ``message_counts`` per topic and the lockstep
+``real_time_factor``; DIR/series.npz (the aligned series); with the recorder, DIR/demo.mcap and its report
+(DIR/report/); the nodes' logs and the parameter file in DIR/logs/.
+
+The trajectory starts at the true initial end-effector position at t = 0, as in `auvms evaluate`, so that the
+two can be compared (test_demo.py does).
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import sys
+import time
+from types import SimpleNamespace
+
+import numpy as np
+
+from .cli import UserError
+
+NAMESPACE = '/auvms'
+DEFAULT_DURATION = 60.0
+STALL_TIMEOUT = 60.0   # wall s without sim progress: the run is declared stuck
+START_TIMEOUT = 90.0   # wall s for the simulator to reach the monitor
+QOS_DEPTH = 500        # publisher history of the simulator and the controller in the demo
+TRAJECTORY_HORIZON = 10.0  # s of points per trajectory message in the demo
+
+# Every topic of the contract (relative to the namespace), by type.
+TOPIC_TYPES = {
+    '/clock': 'rosgraph_msgs/msg/Clock',
+    'joint_states': 'sensor_msgs/msg/JointState',
+    'odom': 'nav_msgs/msg/Odometry',
+    'end_effector/pose': 'geometry_msgs/msg/PoseStamped',
+    'ground_truth/odom': 'nav_msgs/msg/Odometry',
+    'ground_truth/joint_states': 'sensor_msgs/msg/JointState',
+    'ground_truth/end_effector/pose': 'geometry_msgs/msg/PoseStamped',
+    'markers': 'visualization_msgs/msg/MarkerArray',
+    'cmd/thrusters': 'sensor_msgs/msg/JointState',
+    'cmd/joint_torques': 'sensor_msgs/msg/JointState',
+    'controller/body_wrench': 'geometry_msgs/msg/WrenchStamped',
+    'controller/tracking_error': 'geometry_msgs/msg/Vector3Stamped',
+    'controller/disturbance_estimate': 'geometry_msgs/msg/Vector3Stamped',
+    'trajectory': 'trajectory_msgs/msg/MultiDOFJointTrajectory',
+    '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
+}
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument('--duration', type=float, default=DEFAULT_DURATION,
+                        help='sim seconds (default %(default)g: one lap of the circle)')
+    parser.add_argument('--seed', type=int, default=None, help='noise and initial-estimate seed '
+                                                               '(default simulation.seed)')
+    parser.add_argument('--out', metavar='DIR', default=None,
+                        help='output directory (default bags/demo_<date>_<time>)')
+    parser.add_argument('--free-run', action='store_true',
+                        help='simulator in free-run mode at its real_time_factor (default: lockstep)')
+    parser.add_argument('--scenario', default=None, help='scenario file (default config/auvms.yaml)')
+    parser.add_argument('--variant', default=None, help='controller variant (default: the scenario\'s)')
+
+
+# --- the monitor --------------------------------------------------------------------------------------------------
+
+def _import_type(name: str):
+    import importlib
+    pkg, _, cls = name.split('/')
+    return getattr(importlib.import_module(f'{pkg}.msg'), cls)
+
+
+class Monitor:
+    """A node in this process: message counts of every contract topic, sim progress, and per-stamp records.
+
+    ``records[key][stamp ns]``: 'mu_true', 'mu_meas', 'error', 'dist' (2 each), 'thrusters' (4), 'torques' (2),
+    'gt' (q 5 + qd 5 of the truth). Raw subscriptions: only the topics needed are deserialized.
+    """
+
+    def __init__(self, namespace: str = NAMESPACE):
+        import rclpy
+        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+        from rclpy.serialization import deserialize_message
+
+        self._rclpy = rclpy
+        self._deserialize = deserialize_message
+        from rclpy.signals import SignalHandlerOptions
+        self.context = rclpy.Context()
+        # No rclpy signal handlers: Ctrl-C stays a KeyboardInterrupt for the launcher, and the context lives on
+        # to drain the last messages.
+        rclpy.init(context=self.context, signal_handler_options=SignalHandlerOptions.NO)
+        self.node = rclpy.create_node('demo_monitor', namespace=namespace, context=self.context,
+                                      start_parameter_services=False)
+        from rclpy.executors import SingleThreadedExecutor
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.counts = {t: 0 for t in TOPIC_TYPES}
+        self.records = {k: {} for k in ('mu_true', 'mu_meas', 'error', 'dist', 'thrusters', 'torques',
+                                        'gt_odom', 'gt_js')}
+        self.diagnostics = {}   # status name -> {key: value} (latest)
+        self.sim_time = 0.0
+        self.first_state = None  # wall time of the first ground-truth state
+        self.wall_first_advance = None
+        self.sim_first_advance = None
+        self.wall_last = None
+        self.decoders = {
+            '/clock': self._on_clock,
+            'ground_truth/odom': self._on_gt_odom,
+            'ground_truth/joint_states': self._on_gt_js,
+            'ground_truth/end_effector/pose': self._pose('mu_true'),
+            'end_effector/pose': self._pose('mu_meas'),
+            'controller/tracking_error': self._vector('error'),
+            'controller/disturbance_estimate': self._vector('dist'),
+            'cmd/thrusters': self._command('thrusters', 'thruster'),
+            'cmd/joint_torques': self._command('torques', 'joint'),
+            '/diagnostics': self._on_diagnostics,
+        }
+        reliable = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+                              durability=DurabilityPolicy.VOLATILE)
+        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.types = {t: _import_type(n) for t, n in TOPIC_TYPES.items()}
+        for topic, msg_type in self.types.items():
+            self.node.create_subscription(msg_type, topic, self._counter(topic),
+                                          latched if topic == 'trajectory' else reliable, raw=True)
+
+    def _counter(self, topic):
+        decode = self.decoders.get(topic)
+        msg_type = self.types[topic]
+
+        def cb(raw):
+            self.counts[topic] += 1
+            if decode is not None:
+                decode(self._deserialize(raw, msg_type))
+        return cb
+
+    @staticmethod
+    def _ns(msg):
+        return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+
+    def _on_clock(self, msg):
+        t = msg.clock.sec + msg.clock.nanosec * 1e-9
+        now = time.monotonic()
+        if t > self.sim_time and self.wall_first_advance is None:
+            # The first advance: the lockstep loop runs from here (start-up and discovery are not counted).
+            self.wall_first_advance, self.sim_first_advance = now, self.sim_time
+        self.sim_time = max(self.sim_time, t)
+        self.wall_last = now
+
+    def _on_gt_odom(self, msg):
+        from auvms_sim.conversions import quaternion_yaw
+        if self.first_state is None:
+            self.first_state = time.monotonic()
+        p, o, tw = msg.pose.pose.position, msg.pose.pose.orientation, msg.twist.twist
+        self.records['gt_odom'][self._ns(msg)] = (p.x, p.y, quaternion_yaw(o), tw.linear.x, tw.linear.y,
+                                                  tw.angular.z)
+
+    def _on_gt_js(self, msg):
+        self.records['gt_js'][self._ns(msg)] = (*msg.position[:2], *msg.velocity[:2])
+
+    def _pose(self, key):
+        def cb(msg):
+            self.records[key][self._ns(msg)] = (msg.pose.position.x, msg.pose.position.y)
+        return cb
+
+    def _vector(self, key):
+        def cb(msg):
+            self.records[key][self._ns(msg)] = (msg.vector.x, msg.vector.y)
+        return cb
+
+    def _command(self, key, what):
+        from auvms_sim import conversions as cv
+        names = cv.THRUSTER_NAMES if what == 'thruster' else cv.JOINT_NAMES
+
+        def cb(msg):
+            try:
+                stamp, values = cv.parse_command(msg, names, key)
+            except cv.MessageError:
+                return
+            self.records[key][stamp] = tuple(values)
+        return cb
+
+    def _on_diagnostics(self, msg):
+        for st in msg.status:
+            self.diagnostics[st.name] = {kv.key: kv.value for kv in st.values}
+
+    def subscribers(self, topic: str) -> int:
+        """Readers of ``topic`` (relative to the namespace) in the graph, this monitor's own included."""
+        return self.node.count_subscribers(self._full(topic))
+
+    def publishers(self, topic: str) -> int:
+        return self.node.count_publishers(self._full(topic))
+
+    def _full(self, topic: str) -> str:
+        return topic if topic.startswith('/') else f'{self.node.get_namespace().rstrip("/")}/{topic}'
+
+    def spin(self, budget: float = 0.05):
+        """Handle what has arrived, for about ``budget`` wall seconds."""
+        end = time.monotonic() + budget
+        while time.monotonic() < end and self.context.ok():
+            self.executor.spin_once(timeout_sec=min(0.01, max(0.0, end - time.monotonic())))
+
+    def real_time_factor(self) -> float | None:
+        if self.wall_first_advance is None or self.wall_last is None:
+            return None
+        wall = self.wall_last - self.wall_first_advance
+        return (self.sim_time - self.sim_first_advance) / wall if wall > 0 else None
+
+    def close(self):
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self._rclpy.try_shutdown(context=self.context)
+
+
+# --- figures from the records (pure) ------------------------------------------------------------------------------
+
+def series_from_records(records: dict) -> dict:
+    """Aligned arrays at the stamps where every record is present: t, mu_d (= error + measured end effector, what
+    the controller tracked), mu_true, thrusters, joint_torques, tau_dis_hat, q_true, qd_true."""
+    need = ('mu_true', 'mu_meas', 'error', 'thrusters', 'torques', 'gt_odom', 'gt_js')
+    stamps = sorted(set.intersection(*(set(records[k]) for k in need)))
+    have_dist = bool(stamps) and all(s in records['dist'] for s in stamps)
+    arr = {k: np.array([records[k][s] for s in stamps], float).reshape(len(stamps), -1) for k in need}
+    t = np.array(stamps, dtype=np.int64) * 1e-9
+    psi = np.unwrap(arr['gt_odom'][:, 2]) if len(stamps) else np.zeros(0)
+    c, s = np.cos(psi), np.sin(psi)
+    u, v, r = arr['gt_odom'][:, 3], arr['gt_odom'][:, 4], arr['gt_odom'][:, 5]
+    q = np.column_stack([arr['gt_odom'][:, 0], arr['gt_odom'][:, 1], psi, arr['gt_js'][:, 0], arr['gt_js'][:, 1]])
+    qd = np.column_stack([c * u - s * v, s * u + c * v, r, arr['gt_js'][:, 2], arr['gt_js'][:, 3]])
+    out = {'stamps': stamps, 't': t, 'mu_d': arr['error'] + arr['mu_meas'], 'mu_true': arr['mu_true'],
+           'thrusters': arr['thrusters'], 'joint_torques': arr['torques'], 'q_true': q, 'qd_true': qd}
+    if have_dist:
+        out['tau_dis_hat'] = np.array([records['dist'][s] for s in stamps], float)
+    return out
+
+
+def demo_metrics(series: dict, plant, ctrl_params, extra: dict | None = None) -> dict:
+    """The `auvms evaluate` figures (tracking_metrics) of a ROS run's series, plus ``extra``."""
+    from auvms_sim.actuators import thruster_matrix
+
+    from .controller import control_norm
+    from .evaluate import tracking_metrics
+    B = thruster_matrix(plant.thrusters)
+    error = series['mu_d'] - series['mu_true']
+    norms = control_norm(series['thrusters'] @ B.T, series['joint_torques']) if len(series['t']) else []
+    est = ctrl_params.has_estimator and 'tau_dis_hat' in series
+    tau_dis = None
+    if est:
+        from .report import lumped_disturbance
+        tau_dis = lumped_disturbance(series, plant, ctrl_params)
+    m = tracking_metrics(series['t'], error, norms, series.get('tau_dis_hat') if est else None, tau_dis)
+    if est:
+        m['disturbance_reference'] = 'ground truth, mu_ddot by central differences (report.lumped_disturbance)'
+    m.update(extra or {})
+    return m
+
+
+# --- the run --------------------------------------------------------------------------------------------------------
+
+class Progress:
+    """One line on stderr: a bar when it is a terminal, a line every 10 % otherwise."""
+
+    def __init__(self, duration: float, stream=sys.stderr):
+        self.duration = duration
+        self.stream = stream
+        self.tty = hasattr(stream, 'isatty') and stream.isatty()
+        self.next_pct = 10
+        self.last = 0.0
+
+    def show(self, sim_time: float, rtf: float | None, force: bool = False):
+        frac = min(1.0, sim_time / self.duration) if self.duration > 0 else 0.0
+        rtf_text = '-' if rtf is None else f'{rtf:.1f}x'
+        if self.tty:
+            now = time.monotonic()
+            if not force and now - self.last < 0.2:
+                return
+            self.last = now
+            bar = '#' * int(30 * frac) + '-' * (30 - int(30 * frac))
+            self.stream.write(f'\rauvms demo [{bar}] {sim_time:6.2f}/{self.duration:g} s sim  '
+                              f'{rtf_text} real time ')
+            self.stream.flush()
+        elif 100 * frac >= self.next_pct or force:
+            self.stream.write(f'auvms demo: {sim_time:.2f}/{self.duration:g} s sim ({100 * frac:.0f} %), '
+                              f'{rtf_text} real time\n')
+            self.stream.flush()
+            while 100 * frac >= self.next_pct:
+                self.next_pct += 10
+
+    def end(self):
+        if self.tty:
+            self.stream.write('\n')
+            self.stream.flush()
+
+
+def _gate(launcher, monitor, ready, timeout: float = START_TIMEOUT, margin: float = 0.5):
+    """Spin the monitor until ``ready()`` (then ``margin`` s more: the other side of a match may lag), a node
+    ends, or ``timeout``; a timeout is not fatal (the run goes on, possibly without its first messages)."""
+    deadline = time.monotonic() + timeout
+    while not ready():
+        monitor.spin(0.05)
+        if launcher.ended():
+            return
+        if time.monotonic() > deadline:
+            print('auvms demo: start-up: some readers are still missing; going on', file=sys.stderr)
+            return
+    monitor.spin(margin)
+
+
+def _default_out() -> str:
+    return os.path.join('bags', time.strftime('demo_%Y%m%d_%H%M%S'))
+
+
+def run(args) -> int:
+    from auvms_sim.model import AUVMSModel
+    from auvms_sim.params import ParamError, from_dict, PlantParams, PLANT_SECTIONS
+
+    from . import launch
+    from .controller import VARIANTS, ControllerParams
+
+    duration = float(args.duration)
+    if not (duration > 0 and math.isfinite(duration)):
+        raise UserError(f'--duration must be a positive number of seconds, got {args.duration}')
+    if args.seed is not None and args.seed < 0:
+        raise UserError(f'--seed must be >= 0, got {args.seed}')
+    if args.variant is not None and args.variant not in VARIANTS:
+        raise UserError(f'unknown variant {args.variant!r} (known: {", ".join(VARIANTS)})')
+    try:
+        data = launch.scenario_parameters(args.scenario)
+        plant = from_dict(PlantParams, {k: data[k] for k in PLANT_SECTIONS})
+        cdata = dict(data.get('controller') or {})
+        if args.variant:
+            cdata['variant'] = args.variant
+        ctrl = from_dict(ControllerParams, cdata, 'controller.')
+    except ParamError as exc:
+        raise UserError(f'bad scenario: {exc}') from None
+    seed = plant.simulation.seed if args.seed is None else int(args.seed)
+    out = os.path.abspath(args.out or _default_out())
+    os.makedirs(os.path.join(out, 'logs'), exist_ok=True)
+    free_run = bool(args.free_run)
+
+    # The trajectory from the true initial end effector at t = 0 (as `auvms evaluate`), not the first noisy pose.
+    mu0 = AUVMSModel(plant.model).end_effector(np.array(plant.initial.q, float))
+    common = {'simulation.seed': seed, 'controller.variant': ctrl.variant}
+    # Deeper publisher queues: the monitor and the recorder may fall behind a lockstep run by more than the
+    # contract's 10 messages for a moment (a loaded machine); they must not lose any. A long first horizon: the
+    # trajectory node, started last, may take seconds to match /clock, while its first message must carry the run.
+    overrides = {
+        'simulator': {'duration': duration, 'mode': 'free_run' if free_run else 'lockstep',
+                      'qos_depth': QOS_DEPTH},
+        'controller': {'wait_for_trajectory': not free_run, 'qos_depth': QOS_DEPTH},
+        'trajectory': {'trajectory.start_from_state': False, 'trajectory.start': [float(x) for x in mu0],
+                       'trajectory.start_time': 0.0, 'trajectory.horizon': TRAJECTORY_HORIZON},
+    }
+    nodes = ['simulator', 'controller', 'trajectory']
+    bag = None
+    if launch.module_exists(launch.ENTRY_POINTS['recorder']):
+        bag = os.path.join(out, 'demo.mcap')
+        overrides['recorder'] = {'output': bag}
+        nodes.append('recorder')
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    if not os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE'):
+        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+
+    launcher = launch.Launcher(args.scenario, NAMESPACE, nodes, overrides, common,
+                               log_dir=os.path.join(out, 'logs'))
+    print(f'auvms demo: {ctrl.variant}, {duration:g} s sim, seed {seed}, '
+          f'{"free run" if free_run else "lockstep"}; output in {out}', file=sys.stderr)
+    monitor = Monitor(NAMESPACE)
+    progress = Progress(duration)
+    result = None
+    try:
+        # Start-up in stages so that the monitor and the recorder see the run from t = 0 (discovery on one host
+        # can take seconds): the simulator (lockstep: it re-sends the state at t = 0 until answered) and the
+        # recorder; then the controller (it answers nothing before it has a trajectory); then the trajectory,
+        # which starts the loop. Each stage waits until the readers of the next one's topics are there.
+        rec = 1 if bag else 0
+        first = ['simulator'] + (['recorder'] if bag else [])
+        launcher.start(first)
+        if not free_run:
+            _gate(launcher, monitor, lambda: monitor.first_state is not None
+                  and monitor.subscribers('odom') >= 1 + rec and monitor.subscribers('joint_states') >= 1 + rec)
+        launcher.start(['controller'])
+        if not free_run:
+            _gate(launcher, monitor, lambda: all(monitor.subscribers(t) >= 2 + rec for t in
+                                                 ('cmd/thrusters', 'cmd/joint_torques'))
+                  and monitor.subscribers('odom') >= 2 + rec and monitor.publishers('cmd/thrusters') >= 1)
+        launcher.start(['trajectory'])
+        stall = {'t': -1.0, 'wall': time.monotonic()}
+
+        def tick():
+            monitor.spin(0.05)
+            progress.show(monitor.sim_time, monitor.real_time_factor())
+            now = time.monotonic()
+            if monitor.sim_time > stall['t']:
+                stall.update(t=monitor.sim_time, wall=now)
+            elif now - stall['wall'] > STALL_TIMEOUT:
+                return f'no progress for {STALL_TIMEOUT:g} s at t = {monitor.sim_time:.3f} s'
+            return None
+
+        result = launcher.supervise(tick=tick, interval=0.0)
+        monitor.spin(0.5)  # what is still on its way
+    except KeyboardInterrupt:
+        launcher.stop()
+    finally:
+        launcher.stop()
+        progress.show(monitor.sim_time, monitor.real_time_factor(), force=True)
+        progress.end()
+    code = 130 if result is None else result.code
+    if result is not None and result.code != 0:
+        print(f'auvms demo: {result.describe()}', file=sys.stderr)
+
+    series = series_from_records(monitor.records)
+    period = 1.0 / ctrl.rate
+    expected = int(math.floor(min(monitor.sim_time, duration) / period + 1e-9)) + 1
+    extra = {
+        'variant': ctrl.variant, 'duration_s': float(series['t'][-1]) if len(series['t']) else 0.0, 'seed': seed,
+        'rate_hz': ctrl.rate, 'mode': 'free_run' if free_run else 'lockstep',
+        'real_time_factor': monitor.real_time_factor(),
+        'samples': len(series['t']), 'expected_samples': expected,
+        'message_counts': dict(monitor.counts),
+    }
+    cdiag = next((v for k, v in monitor.diagnostics.items() if k.endswith('/controller')), {})
+    for key, name in (('held_outputs', 'law_held'), ('saturated_updates', 'law_saturated')):
+        if name in cdiag:
+            extra[key] = int(cdiag[name])
+    if code != 0:
+        extra['incomplete'] = result.reason if result is not None else 'interrupted'
+    metrics = demo_metrics(series, plant, ctrl, extra) if len(series['t']) else {**extra}
+    monitor.close()
+    if len(series['t']):
+        # The series behind the figures, for comparisons (test_demo.py against `auvms evaluate`'s loop).
+        np.savez(os.path.join(out, 'series.npz'), t=series['t'], mu_d=series['mu_d'], mu_true=series['mu_true'],
+                 thrusters=series['thrusters'], joint_torques=series['joint_torques'],
+                 **({'tau_dis_hat': series['tau_dis_hat']} if 'tau_dis_hat' in series else {}))
+    path = os.path.join(out, 'metrics.json')
+    with open(path, 'w', encoding='utf-8') as fh:
+        json.dump(metrics, fh, indent=2)
+        fh.write('\n')
+    _print_summary(metrics, path)
+    if bag and code == 0 and os.path.exists(bag):
+        _report(bag, out, launcher.params_file)
+    return code
+
+
+def _print_summary(m: dict, path: str):
+    def mm(v):
+        return '-' if v is None else f'{v * 1e3:.3f} mm'
+    lines = [f'auvms demo: {m["variant"]} over ROS ({m["mode"]}), {m["duration_s"]:g} s sim',
+             f'  rms error after 10 s   {mm(m.get("rms_error_m"))}',
+             f'  max error after 10 s   {mm(m.get("max_error_m"))}',
+             f'  converged (< 1 cm) at  ' + ('-' if m.get('convergence_time_s') is None
+                                            else f'{m["convergence_time_s"]:.2f} s'),
+             f'  max |tau|              ' + ('-' if m.get('max_control_norm') is None
+                                            else f'{m["max_control_norm"]:.1f}')]
+    if m.get('disturbance_estimate_error') is not None:
+        lines.append(f'  disturbance estimate   {100 * m["disturbance_estimate_error"]:.1f} % off')
+    rtf = m.get('real_time_factor')
+    lines.append(f'  real-time factor       ' + ('-' if rtf is None else f'{rtf:.2f}x'))
+    lines.append(f'  samples                {m["samples"]}/{m["expected_samples"]}')
+    lines.append('  messages               ' + ', '.join(f'{k} {v}' for k, v in m['message_counts'].items()))
+    lines.append(f'  written to {path}')
+    print('\n'.join(lines))
+
+
+def _report(bag: str, out: str, params_file: str):
+    try:
+        from .report import write_report
+    except ImportError:
+        return
+    try:
+        r = write_report(bag, os.path.join(out, 'report'), scenario=params_file)
+        print(f'auvms demo: report in {r["out_dir"]}')
+    except UserError as exc:
+        print(f'auvms demo: no report: {exc}', file=sys.stderr)
