@@ -79,28 +79,39 @@ def _import_type(name: str):
 class Monitor:
     """A node in this process: message counts of every contract topic, sim progress, and per-stamp records.
 
-    ``records[key][stamp ns]``: 'mu_true', 'mu_meas', 'error', 'dist' (2 each), 'thrusters' (4), 'torques' (2),
-    'gt' (q 5 + qd 5 of the truth). Raw subscriptions: only the topics needed are deserialized.
+    It must keep up with a lockstep run that may go several times faster than real time on a loaded machine
+    (else the publishers' queues overflow and it loses messages): it subscribes raw (serialized), only counts and
+    keeps the bytes while the run goes, and deserializes after it (``decode``). /clock and /diagnostics, and the
+    first ground-truth state (for the start-up), are read at once.
+
+    ``records[key][stamp ns]`` after ``decode``: 'mu_true', 'mu_meas', 'error', 'dist' (2 each), 'thrusters'
+    (4), 'torques' (2), 'gt_odom' (x, y, psi, u, v, r), 'gt_js' (theta 2, theta_dot 2).
     """
+
+    KEEP = ('ground_truth/odom', 'ground_truth/joint_states', 'ground_truth/end_effector/pose',
+            'end_effector/pose', 'controller/tracking_error', 'controller/disturbance_estimate', 'cmd/thrusters',
+            'cmd/joint_torques')
 
     def __init__(self, namespace: str = NAMESPACE):
         import rclpy
         from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
         from rclpy.serialization import deserialize_message
+        from rclpy.signals import SignalHandlerOptions
+
+        from auvms_sim.nodeutil import make_executor
 
         self._rclpy = rclpy
         self._deserialize = deserialize_message
-        from rclpy.signals import SignalHandlerOptions
         self.context = rclpy.Context()
         # No rclpy signal handlers: Ctrl-C stays a KeyboardInterrupt for the launcher, and the context lives on
         # to drain the last messages.
         rclpy.init(context=self.context, signal_handler_options=SignalHandlerOptions.NO)
         self.node = rclpy.create_node('demo_monitor', namespace=namespace, context=self.context,
                                       start_parameter_services=False)
-        from rclpy.executors import SingleThreadedExecutor
-        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor = make_executor(self.context)
         self.executor.add_node(self.node)
         self.counts = {t: 0 for t in TOPIC_TYPES}
+        self.raw = {t: [] for t in self.KEEP}
         self.records = {k: {} for k in ('mu_true', 'mu_meas', 'error', 'dist', 'thrusters', 'torques',
                                         'gt_odom', 'gt_js')}
         self.diagnostics = {}   # status name -> {key: value} (latest)
@@ -109,40 +120,47 @@ class Monitor:
         self.wall_first_advance = None
         self.sim_first_advance = None
         self.wall_last = None
-        self.decoders = {
-            '/clock': self._on_clock,
-            'ground_truth/odom': self._on_gt_odom,
-            'ground_truth/joint_states': self._on_gt_js,
-            'ground_truth/end_effector/pose': self._pose('mu_true'),
-            'end_effector/pose': self._pose('mu_meas'),
-            'controller/tracking_error': self._vector('error'),
-            'controller/disturbance_estimate': self._vector('dist'),
-            'cmd/thrusters': self._command('thrusters', 'thruster'),
-            'cmd/joint_torques': self._command('torques', 'joint'),
-            '/diagnostics': self._on_diagnostics,
-        }
         reliable = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                               durability=DurabilityPolicy.VOLATILE)
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
         self.types = {t: _import_type(n) for t, n in TOPIC_TYPES.items()}
+        live = {'/clock': self._on_clock, '/diagnostics': self._on_diagnostics}
         for topic, msg_type in self.types.items():
-            self.node.create_subscription(msg_type, topic, self._counter(topic),
-                                          latched if topic == 'trajectory' else reliable, raw=True)
+            if topic in live:
+                cb = self._live(topic, live[topic])
+            elif topic in self.KEEP:
+                cb = self._keeper(topic)
+            else:
+                cb = self._counter(topic)
+            self.node.create_subscription(msg_type, topic, cb, latched if topic == 'trajectory' else reliable,
+                                          raw=True)
 
+    # --- during the run: cheap -----------------------------------------------------------------------------------
     def _counter(self, topic):
-        decode = self.decoders.get(topic)
+        counts = self.counts
+
+        def cb(raw):
+            counts[topic] += 1
+        return cb
+
+    def _keeper(self, topic):
+        counts, keep = self.counts, self.raw[topic]
+
+        def cb(raw):
+            counts[topic] += 1
+            keep.append(raw)
+            if self.first_state is None and topic == 'ground_truth/odom':
+                self.first_state = time.monotonic()
+        return cb
+
+    def _live(self, topic, handler):
         msg_type = self.types[topic]
 
         def cb(raw):
             self.counts[topic] += 1
-            if decode is not None:
-                decode(self._deserialize(raw, msg_type))
+            handler(self._deserialize(raw, msg_type))
         return cb
-
-    @staticmethod
-    def _ns(msg):
-        return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
 
     def _on_clock(self, msg):
         t = msg.clock.sec + msg.clock.nanosec * 1e-9
@@ -153,42 +171,44 @@ class Monitor:
         self.sim_time = max(self.sim_time, t)
         self.wall_last = now
 
-    def _on_gt_odom(self, msg):
-        from auvms_sim.conversions import quaternion_yaw
-        if self.first_state is None:
-            self.first_state = time.monotonic()
-        p, o, tw = msg.pose.pose.position, msg.pose.pose.orientation, msg.twist.twist
-        self.records['gt_odom'][self._ns(msg)] = (p.x, p.y, quaternion_yaw(o), tw.linear.x, tw.linear.y,
-                                                  tw.angular.z)
-
-    def _on_gt_js(self, msg):
-        self.records['gt_js'][self._ns(msg)] = (*msg.position[:2], *msg.velocity[:2])
-
-    def _pose(self, key):
-        def cb(msg):
-            self.records[key][self._ns(msg)] = (msg.pose.position.x, msg.pose.position.y)
-        return cb
-
-    def _vector(self, key):
-        def cb(msg):
-            self.records[key][self._ns(msg)] = (msg.vector.x, msg.vector.y)
-        return cb
-
-    def _command(self, key, what):
-        from auvms_sim import conversions as cv
-        names = cv.THRUSTER_NAMES if what == 'thruster' else cv.JOINT_NAMES
-
-        def cb(msg):
-            try:
-                stamp, values = cv.parse_command(msg, names, key)
-            except cv.MessageError:
-                return
-            self.records[key][stamp] = tuple(values)
-        return cb
-
     def _on_diagnostics(self, msg):
         for st in msg.status:
             self.diagnostics[st.name] = {kv.key: kv.value for kv in st.values}
+
+    # --- after the run --------------------------------------------------------------------------------------------
+    def decode(self):
+        """Deserialize what was kept into ``records`` (by stamp; a re-sent state overwrites itself)."""
+        from auvms_sim import conversions as cv
+        R = self.records
+
+        def ns(m):
+            return m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
+
+        def each(topic):
+            for raw in self.raw[topic]:
+                yield self._deserialize(raw, self.types[topic])
+
+        for m in each('ground_truth/odom'):
+            p, o, tw = m.pose.pose.position, m.pose.pose.orientation, m.twist.twist
+            R['gt_odom'][ns(m)] = (p.x, p.y, cv.quaternion_yaw(o), tw.linear.x, tw.linear.y, tw.angular.z)
+        for m in each('ground_truth/joint_states'):
+            R['gt_js'][ns(m)] = (*m.position[:2], *m.velocity[:2])
+        for topic, key in (('ground_truth/end_effector/pose', 'mu_true'), ('end_effector/pose', 'mu_meas')):
+            for m in each(topic):
+                R[key][ns(m)] = (m.pose.position.x, m.pose.position.y)
+        for topic, key in (('controller/tracking_error', 'error'), ('controller/disturbance_estimate', 'dist')):
+            for m in each(topic):
+                R[key][ns(m)] = (m.vector.x, m.vector.y)
+        for topic, key, names in (('cmd/thrusters', 'thrusters', cv.THRUSTER_NAMES),
+                                  ('cmd/joint_torques', 'torques', cv.JOINT_NAMES)):
+            for m in each(topic):
+                try:
+                    stamp, values = cv.parse_command(m, names, topic)
+                except cv.MessageError:
+                    continue
+                R[key][stamp] = tuple(values)
+        self.raw = {t: [] for t in self.KEEP}
+        return R
 
     def subscribers(self, topic: str) -> int:
         """Readers of ``topic`` (relative to the namespace) in the graph, this monitor's own included."""
@@ -285,7 +305,7 @@ class Progress:
             self.stream.write(f'\rauvms demo [{bar}] {sim_time:6.2f}/{self.duration:g} s sim  '
                               f'{rtf_text} real time ')
             self.stream.flush()
-        elif 100 * frac >= self.next_pct or force:
+        elif 100 * frac >= self.next_pct or (force and self.next_pct <= 100):
             self.stream.write(f'auvms demo: {sim_time:.2f}/{self.duration:g} s sim ({100 * frac:.0f} %), '
                               f'{rtf_text} real time\n')
             self.stream.flush()
@@ -415,7 +435,7 @@ def run(args) -> int:
     if result is not None and result.code != 0:
         print(f'auvms demo: {result.describe()}', file=sys.stderr)
 
-    series = series_from_records(monitor.records)
+    series = series_from_records(monitor.decode())
     period = 1.0 / ctrl.rate
     expected = int(math.floor(min(monitor.sim_time, duration) / period + 1e-9)) + 1
     extra = {
@@ -425,6 +445,9 @@ def run(args) -> int:
         'samples': len(series['t']), 'expected_samples': expected,
         'message_counts': dict(monitor.counts),
     }
+    incomplete = _missing(monitor.records, expected, period)
+    if incomplete:
+        extra['missing_samples'] = incomplete
     cdiag = next((v for k, v in monitor.diagnostics.items() if k.endswith('/controller')), {})
     for key, name in (('held_outputs', 'law_held'), ('saturated_updates', 'law_saturated')):
         if name in cdiag:
@@ -446,6 +469,17 @@ def run(args) -> int:
     if bag and code == 0 and os.path.exists(bag):
         _report(bag, out, launcher.params_file)
     return code
+
+
+def _missing(records: dict, expected: int, period: float) -> dict:
+    """{record: {'count': n, 'first_s': [...]}} of the control periods missing from each record (lost messages)."""
+    out = {}
+    for key, rows in records.items():
+        have = {int(round(s * 1e-9 / period)) for s in rows}
+        miss = sorted(set(range(expected)) - have)
+        if miss and not (key == 'dist' and not rows):
+            out[key] = {'count': len(miss), 'first_s': [round(k * period, 6) for k in miss[:5]]}
+    return out
 
 
 def _print_summary(m: dict, path: str):

@@ -142,18 +142,20 @@ class TypedParameters:
             self.on_change(self.current(), mine)
 
 
-def make_executor():
+def make_executor(context=None):
     """rclpy's EventsExecutor when AUVMS_EXECUTOR is not 'single' (several times less overhead per callback than
-    the SingleThreadedExecutor, which rebuilds its wait set each time), else the SingleThreadedExecutor."""
+    the SingleThreadedExecutor, which rebuilds its wait set each time), else the SingleThreadedExecutor.
+    Driven with spin_once in a loop (never spin(): on a shut-down context the EventsExecutor's spin() does not
+    return)."""
     import os
     from rclpy.executors import SingleThreadedExecutor
     if os.environ.get('AUVMS_EXECUTOR', 'events') != 'single':
         try:
             from rclpy.experimental import EventsExecutor
-            return EventsExecutor()
+            return EventsExecutor(context=context)
         except ImportError:
             pass
-    return SingleThreadedExecutor()
+    return SingleThreadedExecutor(context=context)
 
 
 def sim_time_args(argv):

@@ -1,0 +1,131 @@
+"""`auvms demo` end to end: real node processes in lockstep against the offline loop of `auvms evaluate`.
+
+The lockstep ROS loop is the offline loop with a transport in between: the same plant, controller, seed and
+trajectory (started at the true initial end effector at t = 0), one control period per handshake. So the true
+tracking error over ROS must follow the offline one sample by sample (SPEC: within 1 mm RMS; in fact to float
+round-off and the trajectory's interpolation between streamed points, far below a micrometre).
+"""
+import json
+import os
+import signal
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from auvms_control.rosenv import entry_point_argv, wait_for
+
+DURATION, SEED = 12.0, 3
+
+
+def _demo(spawn, out, *args, name='demo'):
+    argv = entry_point_argv('auvms_control.cli:main', 'demo', '--out', out, *map(str, args), prog='auvms')
+    return spawn(argv, name=name)
+
+
+@pytest.mark.ros
+def test_demo_over_ros_matches_the_offline_evaluation(spawn, tmp_path):
+    from auvms_control.evaluate import run_closed_loop
+    out = tmp_path / 'demo'
+    proc = _demo(spawn, out, '--duration', DURATION, '--seed', SEED)
+    assert proc.wait(timeout=240) == 0, proc.output()[1][-3000:]
+    metrics = json.loads((out / 'metrics.json').read_text())
+    ros = np.load(out / 'series.npz')
+    offline = run_closed_loop('auvms.yaml', None, DURATION, SEED)
+
+    # Every control period from 0 to the end, on the same time base.
+    n = len(offline['t'])
+    assert metrics['samples'] == metrics['expected_samples'] == n
+    assert np.abs(ros['t'] - offline['t']).max() < 1e-9
+    # The true task error, sample by sample.
+    diff = (ros['mu_d'] - ros['mu_true']) - offline['error']
+    rms_diff = float(np.sqrt(np.mean(np.sum(diff ** 2, axis=1))))
+    assert rms_diff < 1e-3, f'ROS and offline tracking differ by {rms_diff * 1e3:.3f} mm RMS'
+    assert rms_diff < 1e-5, f'the lockstep loop should reproduce the offline one: {rms_diff:.3g} m RMS'
+    assert np.abs(ros['thrusters'] - offline['thrusters']).max() < 1e-3  # N
+
+    # metrics.json: the keys of `auvms evaluate` for the variant, the same figures, plus the message counts.
+    om = offline['metrics']
+    assert set(om) <= set(metrics), set(om) - set(metrics)
+    assert metrics['variant'] == offline['variant'] == 'paper_nullspace'
+    assert metrics['seed'] == SEED and metrics['duration_s'] == om['duration_s'] == DURATION
+    assert metrics['rms_error_m'] == pytest.approx(om['rms_error_m'], abs=1e-6)
+    assert metrics['max_error_m'] == pytest.approx(om['max_error_m'], abs=1e-6)
+    assert metrics['convergence_time_s'] == pytest.approx(om['convergence_time_s'], abs=1e-9)
+    assert metrics['max_control_norm'] == pytest.approx(om['max_control_norm'], rel=1e-4)
+    # The reference of the estimate differs in how mu_ddot is had (central differences of the recorded truth vs
+    # the plant's own): the figure agrees to a few percentage points, not exactly.
+    assert abs(metrics['disturbance_estimate_error'] - om['disturbance_estimate_error']) < 0.03
+    assert metrics['real_time_factor'] > 0
+    counts = metrics['message_counts']
+    for topic in ('/clock', 'odom', 'joint_states', 'end_effector/pose', 'ground_truth/odom',
+                  'ground_truth/joint_states', 'ground_truth/end_effector/pose', 'cmd/thrusters',
+                  'cmd/joint_torques', 'controller/body_wrench', 'controller/tracking_error',
+                  'controller/disturbance_estimate'):
+        assert counts[topic] >= n, (topic, counts[topic])
+    assert counts['markers'] >= int(DURATION / 0.1)  # 10 Hz of sim time
+    assert counts['trajectory'] >= 1 and counts['/diagnostics'] >= 1
+    err = proc.output()[1]
+    assert f'{DURATION:.2f}/{DURATION:g} s sim (100 %)' in err  # the progress line reached the end
+    from auvms_control.launch import ENTRY_POINTS, module_exists
+    if module_exists(ENTRY_POINTS['recorder']):
+        assert (out / 'demo.mcap').stat().st_size > 0
+    # No node is left behind.
+    assert not _processes_using(out)
+
+
+def _processes_using(path) -> list:
+    """PIDs of the nodes of a demo writing to ``path``: their params file is there (the demo itself is excluded:
+    it names the directory, not the params file)."""
+    params = str(Path(path) / 'logs' / 'params.yaml')
+    found = []
+    for pid in os.listdir('/proc'):
+        if not pid.isdigit():
+            continue
+        try:
+            cmd = Path(f'/proc/{pid}/cmdline').read_bytes().split(b'\0')
+        except OSError:
+            continue
+        if params.encode() in cmd:
+            found.append(int(pid))
+    return found
+
+
+@pytest.mark.ros
+@pytest.mark.skipif(not sys.platform.startswith('linux'), reason='reads /proc')
+def test_demo_interrupted_stops_every_node_and_writes_what_it_has(spawn, tmp_path):
+    out = tmp_path / 'demo'
+    proc = _demo(spawn, out, '--duration', 60, name='demo')
+    # Running: the progress reached 10 % (non-terminal progress prints every 10 %).
+    assert wait_for(lambda: '(10 %)' in proc.output()[1] or not proc.running(), 180), proc.output()[1][-2000:]
+    assert proc.running()
+    assert _processes_using(out), 'the nodes should be running'
+    os.kill(proc.pid, signal.SIGINT)
+    assert proc.wait(timeout=60) == 130
+    metrics = json.loads((out / 'metrics.json').read_text())
+    assert metrics['incomplete'].startswith('interrupted')
+    assert 0 < metrics['samples'] < 60 / 0.005
+    assert wait_for(lambda: not _processes_using(out), 20), 'nodes left running after Ctrl-C'
+    assert 'Traceback' not in proc.output()[1]
+
+
+@pytest.mark.parametrize('args, message', [
+    (['--duration', '-1'], '--duration must be a positive number'),
+    (['--variant', 'magic'], "unknown variant 'magic'"),
+    (['--seed', '-4'], '--seed must be >= 0'),
+])
+def test_demo_refuses_bad_arguments(spawn, tmp_path, args, message):
+    proc = _demo(spawn, tmp_path / 'demo', *args)
+    assert proc.wait(timeout=60) == 2
+    assert message in proc.output()[1]
+
+
+def test_demo_refuses_a_bad_scenario(spawn, tmp_path):
+    bad = tmp_path / 'bad.yaml'
+    config = Path(__file__).resolve().parent.parent / 'config' / 'auvms.yaml'
+    bad.write_text(f'extends: {config}\ncontroller:\n  gamma: [1.0, -1.0]\n')
+    proc = _demo(spawn, tmp_path / 'demo', '--scenario', bad)
+    assert proc.wait(timeout=60) == 2
+    err = proc.output()[1]
+    assert 'bad scenario: controller.gamma: must be positive definite' in err, err
