@@ -33,6 +33,7 @@ from sensor_msgs.msg import JointState
 from visualization_msgs.msg import MarkerArray
 
 from . import conversions as cv
+from .latency import LatencyMeter
 from .nodeutil import TypedParameters, defaults_of, field_docs, run_node, usage_text
 from .params import PLANT_SECTIONS, ParamError, PlantParams, _f, _i, _s, from_dict
 from .plant import Plant
@@ -177,6 +178,7 @@ class SimulatorNode(Node):
         self.cmd = {'thrusters': None, 'joint_torques': None}
         self.timed_out = {'thrusters': False, 'joint_torques': False}
         self._warned_at = {}
+        self.latency = LatencyMeter()  # state published -> both commands of its stamp received (/diagnostics)
         self.next_marker_t = 0.0
         self.wall_start = None
         self.sim_start = 0.0
@@ -240,6 +242,7 @@ class SimulatorNode(Node):
         if self.cfg.node.mode == 'lockstep' and stamp != self.stamp:
             self.counters['stale_commands'] += 1  # answers a state already left behind (e.g. a re-send)
             return
+        self.latency.received(stamp, key)
         self.cmd[key] = (stamp, values, self.plant.t)
         if self.timed_out[key]:
             self.timed_out[key] = False
@@ -312,6 +315,7 @@ class SimulatorNode(Node):
         /clock, ground truth and markers."""
         m, s = self.measurement, self.plant.state
         t = s.t
+        self.latency.sent(self.stamp)
         self.pub_odom.publish(cv.odometry_msg(t, m.q, m.nu, self.pose_var, self.twist_var))
         self.pub_js.publish(cv.arm_state_msg(t, m.q, m.qd, s.joint_torque))
         self.last_publish_wall = time.monotonic()
@@ -337,6 +341,7 @@ class SimulatorNode(Node):
         c['mode'] = self.cfg.node.mode
         c['sim_time'] = f'{self.plant.t:.3f}'
         c['real_time_factor'] = f'{self._real_time_factor():.2f}'
+        c.update(self.latency.summary())
         refused = c['refused_commands'] + c['plant_rejected_commands']
         level = 1 if refused or c['command_timeouts'] and any(self.timed_out.values()) else 0
         text = 'ok' if not level else (f'{refused} commands refused' if refused else 'commands timed out')
