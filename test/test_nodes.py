@@ -125,9 +125,9 @@ print('sent', len(msgs), flush=True)
 '''
 
 
-def _listener(spawn, tmp_path, name, until_ns, odom_topic='odom', deadline=50):
+def _listener(spawn, tmp_path, name, until_ns, odom_topic='odom', deadline=50, ns=NS):
     out = tmp_path / f'{name}.json'
-    proc = spawn([sys.executable, '-c', LISTENER, NS, odom_topic, until_ns, out, deadline], name=name)
+    proc = spawn([sys.executable, '-c', LISTENER, ns, odom_topic, until_ns, out, deadline], name=name)
     assert wait_for(lambda: 'ready' in proc.output()[0] or not proc.running(), 30), 'listener did not start'
     return proc, out
 
@@ -137,8 +137,8 @@ def _matched(listener, timeout=30):
         'the simulator never reached the listener'
 
 
-def _node(spawn, name, *extra, params_file=CONFIG, overrides=None, remaps=None, proc_name=None):
-    argv = node_argv(name, str(params_file), NS, overrides, remaps) + list(extra)
+def _node(spawn, name, *extra, params_file=CONFIG, overrides=None, remaps=None, proc_name=None, ns=NS):
+    argv = node_argv(name, str(params_file), ns, overrides, remaps) + list(extra)
     return spawn(argv, name=proc_name or name)
 
 
@@ -173,34 +173,49 @@ def test_help_prints_usage_without_ros(exe, tmp_path, spawn):
 
 # --- lockstep -------------------------------------------------------------------------------------------------
 
-def _closed_loop(spawn, tmp_path, tag, duration, seed):
-    """One lockstep run of simulator + controller + trajectory; returns the listener's record."""
-    period, _ = _period_ns()
+def _closed_loops(spawn, tmp_path, tags, duration, seed):
+    """Lockstep runs of simulator + controller + trajectory, side by side, one namespace and one /clock (remapped)
+    each; returns the listeners' records."""
     until = int(round(duration * 1e9))
-    listener, out = _listener(spawn, tmp_path, f'listener-{tag}', until)
     common = {'simulation.seed': seed}
     deep = {'qos_depth': 500}  # the listener may fall behind the loop for a moment: it must not lose a state
-    sim = _node(spawn, 'simulator', overrides={**common, **deep, 'duration': duration, 'mode': 'lockstep',
-                                                'lockstep_timeout': 0.2}, proc_name=f'simulator-{tag}')
-    _matched(listener)
-    # A long horizon: the trajectory node may match /clock only seconds after its first message.
-    traj = _node(spawn, 'trajectory', overrides={**common, 'trajectory.horizon': 10.0},
-                 proc_name=f'trajectory-{tag}')
-    ctrl = _node(spawn, 'controller', overrides={**common, **deep}, proc_name=f'controller-{tag}')
-    assert _wait_exit(sim, 55) == 0
-    assert _wait_exit(listener, 30) == 0, 'the listener missed the end of the run'
-    for p in (ctrl, traj):
-        assert p.stop(timeout=10) == 0, f'{p.name} did not stop cleanly on SIGINT'
-        _no_traceback(p)
-    _no_traceback(sim)
-    return json.loads(out.read_text()), period, until
+    runs = {}
+    for tag in tags:
+        ns = f'{NS}_{tag}'
+        clock = {'/clock': f'{ns}/clock'}
+        listener, out = _listener(spawn, tmp_path, f'listener-{tag}', until, ns=ns)
+        sim = _node(spawn, 'simulator', overrides={**common, **deep, 'duration': duration, 'mode': 'lockstep',
+                                                    'lockstep_timeout': 0.2}, remaps=clock,
+                    proc_name=f'simulator-{tag}', ns=ns)
+        runs[tag] = (ns, clock, listener, out, sim)
+    for tag, (ns, clock, listener, out, sim) in runs.items():
+        _matched(listener)
+        # A long horizon: the trajectory node may match /clock only seconds after its first message.
+        traj = _node(spawn, 'trajectory', overrides={**common, 'trajectory.horizon': 10.0}, remaps=clock,
+                     proc_name=f'trajectory-{tag}', ns=ns)
+        ctrl = _node(spawn, 'controller', overrides={**common, **deep}, remaps=clock,
+                     proc_name=f'controller-{tag}', ns=ns)
+        runs[tag] += (traj, ctrl)
+    records = {}
+    for tag, (ns, clock, listener, out, sim, traj, ctrl) in runs.items():
+        assert _wait_exit(sim, 55) == 0
+        assert _wait_exit(listener, 30) == 0, 'the listener missed the end of the run'
+        for p in (ctrl, traj):
+            assert p.stop(timeout=10) == 0, f'{p.name} did not stop cleanly on SIGINT'
+            _no_traceback(p)
+        _no_traceback(sim)
+        records[tag] = json.loads(out.read_text())
+    return records, until
 
 
 @pytest.mark.ros
 def test_lockstep_runs_are_deterministic(spawn, tmp_path):
+    """Two runs with the same seed at the same time (so with different timing on a shared machine) give the same
+    state streams, bit for bit."""
     duration, seed = 2.0, 7
-    a, period, until = _closed_loop(spawn, tmp_path, 'a', duration, seed)
-    b, _, _ = _closed_loop(spawn, tmp_path, 'b', duration, seed)
+    period, _ = _period_ns()
+    rec, until = _closed_loops(spawn, tmp_path, ('a', 'b'), duration, seed)
+    a, b = rec['a'], rec['b']
     n = until // period + 1
     for key in ('gt_odom', 'gt_js', 'odom', 'js'):
         # Every control period from 0 to the end, each state once (re-sends deduplicated by stamp).
