@@ -1,25 +1,36 @@
 """`auvms bench`: the speed figures of SPEC §8, measured in one run and printed as a table.
 
-    auvms bench [--json FILE] [--duration S] [--only NAME ...]
+    auvms bench [--json FILE] [--only NAME ...] [--duration S] [--lockstep-duration S] [--latency-duration S]
+                [--recorder-seconds S] [--recorder-max-rate N] [--domain-id N]
 
-* core_rtf: plant (1 kHz) + controller (its default rate) + trajectory in closed loop without ROS, as a
-  real-time factor; with the cost of one plant step and of one controller update (µs).
-* ros_lockstep_rtf: simulator, controller, trajectory and recorder as processes, lockstep at 100 Hz control,
-  sim time / wall time between the first and the last /clock the bench sees.
-* pingpong_rtt_us: median rclpy round trip between two processes on this machine (the floor a lockstep period
-  cannot beat: one period is one state -> command round trip), and the ratio of the lockstep period to it.
-* latency_us: free-run mode, state stamp -> command received at the simulator (median, p99), as the simulator
-  measures it (its /diagnostics).
-* recorder_msgs_per_s: the highest publish rate at which the recorder loses nothing (rates tried in turn).
+* core_rtf: plant (1 kHz) + controller (its default rate) in closed loop without ROS, as a real-time factor
+  (the desired motion sampled up front, as ``auvms evaluate`` does); with the cost of one plant step and of one
+  controller update (µs).
+* ros_lockstep_rtf: simulator, controller, trajectory and recorder as processes (the launcher), lockstep at
+  100 Hz control; sim time / wall time from the first advance to the end (start-up excluded), as the simulator
+  reports it on /diagnostics.
+* pingpong_rtt_us: median rclpy round trip between two processes (std_msgs/Header, raw echo, the nodes'
+  executor): the floor one lockstep period cannot beat (a period is one state -> command round trip), and
+  ``lockstep_period_over_rtt``, the wall time per lockstep period divided by it.
+* latency_us: the same four processes in free run at the default control rate and real time; the simulator
+  measures state published (stamp t) -> both commands stamped t received (median, p99 over its last 1000
+  periods; /diagnostics).
+* recorder_msgs_per_s: the highest rate of nav_msgs/Odometry from a publisher process at which the recorder
+  loses nothing (rates tried in turn, counts compared); ``recorder_limit`` says whether the recorder or the
+  publisher ran out first.
 
+Everything runs on its own ROS domain (ROS_DOMAIN_ID if set, else one that no test run holds), DDS on localhost.
 Figures on a shared 2-core machine are noisy: compare ratios within one run. Nothing here asserts a speed.
 """
 from __future__ import annotations
 
+import fcntl
 import json
 import math
 import os
+import shutil
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
@@ -30,10 +41,17 @@ from auvms_sim.params import load_yaml, plant_params
 from auvms_sim.plant import Plant
 
 from .controller import TaskSpaceController, controller_params
-from .rosenv import entry_point_argv, ros_environment, NodeProcess, wait_for
+from .rosenv import NodeProcess, ros_environment
 from .trajectory import Trajectory, trajectory_params
 
 FIGURES = ('core_rtf', 'ros_lockstep_rtf', 'pingpong_rtt_us', 'latency_us', 'recorder_msgs_per_s')
+TARGETS = {'core_rtf': ('>=', 50.0), 'ros_lockstep_rtf': ('>=', 20.0), 'latency_p99_us': ('<', 2000.0)}
+LOCKSTEP_RATE = 100.0
+NAMESPACE = '/auvms'
+SIMULATOR_STATUS = 'auvms/simulator'
+RECORDER_STATUS = 'recorder: recorder'
+LOAD_TOPIC = '/auvms_bench/load'
+RECORDER_RATES = (1000, 1400, 2000, 2800, 4000, 5600, 8000, 11000, 16000, 22000, 32000, 45000, 64000)
 
 
 # --- core ----------------------------------------------------------------------------------------------------------
@@ -55,115 +73,459 @@ def bench_core(duration: float = 20.0, scenario: str | None = None) -> dict:
     # warm-up: compiles and caches the kernels outside the timing
     out = ctrl.update(meas.t, meas.q, meas.qd, *traj.sample(meas.t))
     plant.advance(out.thrusters, out.joint_torques, sub)
-    plant.reset()
+    meas = plant.reset()
     ctrl.reset(meas.q, pp.simulation.seed)
     t_plant = t_ctrl = 0.0
-    wall = time.perf_counter()
+    clock = time.perf_counter
+    wall = clock()
     for k in range(n):
-        t0 = time.perf_counter()
+        t0 = clock()
         out = ctrl.update(meas.t, meas.q, meas.qd, mu_d[k], mud_d[k], mudd_d[k])
-        t1 = time.perf_counter()
+        t1 = clock()
         meas, _ = plant.advance(out.thrusters, out.joint_torques, sub)
-        t2 = time.perf_counter()
         t_ctrl += t1 - t0
-        t_plant += t2 - t1
-    wall = time.perf_counter() - wall
+        t_plant += clock() - t1
+    wall = clock() - wall
     sim = n * sub * plant.dt
     return {'core_rtf': sim / wall, 'plant_step_us': t_plant / (n * sub) * 1e6,
             'controller_step_us': t_ctrl / n * 1e6, 'controller_rate_hz': cp.rate, 'core_sim_s': sim}
 
 
+# --- ROS helpers ---------------------------------------------------------------------------------------------------
+
+_domain_lock = None
+
+
+def pick_domain_id() -> int:
+    """ROS_DOMAIN_ID if set, else an id that no test run (test/conftest.py's lock files) or other bench holds."""
+    global _domain_lock
+    if os.environ.get('ROS_DOMAIN_ID'):
+        return int(os.environ['ROS_DOMAIN_ID'])
+    for domain_id in range(101, 0, -1):  # from the top: test runs search from pid % 101
+        f = open(os.path.join(tempfile.gettempdir(), f'auvms-test-ros-domain-{domain_id}.lock'), 'a')
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            f.close()
+            continue
+        _domain_lock = f  # held until this process exits
+        return domain_id
+    raise RuntimeError('every ROS domain id 1..101 is locked by a test run')
+
+
+def _executor(context):
+    """The nodes' executor (nodeutil.make_executor), in ``context``."""
+    from rclpy.executors import SingleThreadedExecutor
+    if os.environ.get('AUVMS_EXECUTOR', 'events') != 'single':
+        try:
+            from rclpy.experimental import EventsExecutor
+            return EventsExecutor(context=context)
+        except ImportError:
+            pass
+    return SingleThreadedExecutor(context=context)
+
+
+class RosSide:
+    """This process's rclpy context and node (the ping end, the /diagnostics reader)."""
+
+    def __init__(self, domain_id: int):
+        import rclpy
+        from rclpy.signals import SignalHandlerOptions
+        self.rclpy = rclpy
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO)
+        self.node = rclpy.create_node('auvms_bench', context=self.context, start_parameter_services=False)
+        self.executor = _executor(self.context)
+        self.executor.add_node(self.node)
+        self.status = {}  # status name -> (wall receive time, {key: value}) of the latest /diagnostics
+
+    def watch_diagnostics(self):
+        from diagnostic_msgs.msg import DiagnosticArray
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+        def on_diag(msg):
+            now = time.monotonic()
+            for st in msg.status:
+                self.status[st.name] = (now, {kv.key: kv.value for kv in st.values})
+        self.node.create_subscription(DiagnosticArray, '/diagnostics', on_diag,
+                                      QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+
+    def spin(self, seconds: float):
+        end = time.monotonic() + seconds
+        while True:
+            left = end - time.monotonic()
+            if left <= 0:
+                return
+            self.executor.spin_once(timeout_sec=min(left, 0.05))
+
+    def close(self):
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self.rclpy.try_shutdown(context=self.context)
+
+
 # --- ping-pong -----------------------------------------------------------------------------------------------------
 
+PINGPONG_QOS_DEPTH = 10
+
+
 def _echo_main():
-    """The other end of the ping-pong: republish every `ping` Header on `pong` (run as a process)."""
+    """The other end of the ping-pong: republish every `ping` message on `pong`, raw (run as a process)."""
     import rclpy
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from std_msgs.msg import Header
     rclpy.init()
-    node = rclpy.create_node('auvms_bench_echo')
-    qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+    node = rclpy.create_node('auvms_bench_echo', start_parameter_services=False)
+    qos = QoSProfile(depth=PINGPONG_QOS_DEPTH, reliability=ReliabilityPolicy.RELIABLE)
     pub = node.create_publisher(Header, 'pong', qos)
-    node.create_subscription(Header, 'ping', pub.publish, qos)
+    node.create_subscription(Header, 'ping', pub.publish, qos, raw=True)
+    ex = _executor(node.context)
+    ex.add_node(node)
     try:
-        rclpy.spin(node)
+        while rclpy.ok():
+            ex.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, Exception):  # noqa: BLE001 - shutting down
         pass
 
 
-def bench_pingpong(n: int = 500, env: dict | None = None) -> dict:
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
+def bench_pingpong(ros: RosSide, env: dict, n: int = 1000) -> dict:
+    """Median (and p99) of ``n`` Header round trips to an echo process."""
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from std_msgs.msg import Header
-    env = env or ros_environment()
     echo = NodeProcess([sys.executable, '-c', 'from auvms_control.bench import _echo_main; _echo_main()'],
                        env=env, name='echo')
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx, domain_id=int(env['ROS_DOMAIN_ID']) if 'ROS_DOMAIN_ID' in env else None)
-    node = rclpy.create_node('auvms_bench_ping', context=ctx)
-    ex = SingleThreadedExecutor(context=ctx)
-    ex.add_node(node)
-    qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+    node = ros.node
+    qos = QoSProfile(depth=PINGPONG_QOS_DEPTH, reliability=ReliabilityPolicy.RELIABLE)
     got = []
-    node.create_subscription(Header, 'pong', lambda m: got.append(time.perf_counter_ns()), qos)
+    sub = node.create_subscription(Header, 'pong', lambda m: got.append(time.perf_counter_ns()), qos, raw=True)
     pub = node.create_publisher(Header, 'ping', qos)
+    msg = Header()
     try:
-        # wait until the round trip works at all
-        deadline = time.monotonic() + 20.0
-        while not got and time.monotonic() < deadline:
-            pub.publish(Header())
-            ex.spin_once(timeout_sec=0.1)
+        deadline = time.monotonic() + 30.0
+        while not got and time.monotonic() < deadline:  # until the round trip works at all
+            pub.publish(msg)
+            ros.spin(0.1)
         if not got:
-            return {'pingpong_rtt_us': None, 'pingpong_error': 'no echo within 20 s'}
+            return {'pingpong_rtt_us': None, 'pingpong_error': 'no echo within 30 s'}
+        ros.spin(0.2)
         rtts = []
         for _ in range(n):
             got.clear()
             t0 = time.perf_counter_ns()
-            pub.publish(Header())
-            while not got:
-                ex.spin_once(timeout_sec=1.0)
-                if time.perf_counter_ns() - t0 > 2e9:
-                    break
+            pub.publish(msg)
+            while not got and time.perf_counter_ns() - t0 < 2e9:
+                ros.executor.spin_once(timeout_sec=1.0)
             if got:
                 rtts.append((got[0] - t0) / 1e3)
         return {'pingpong_rtt_us': statistics.median(rtts), 'pingpong_p99_us': float(np.percentile(rtts, 99)),
                 'pingpong_samples': len(rtts)}
     finally:
-        ex.shutdown()
-        node.destroy_node()
-        rclpy.shutdown(context=ctx)
+        node.destroy_subscription(sub)
+        node.destroy_publisher(pub)
         echo.stop()
+
+
+# --- ROS loop runs ---------------------------------------------------------------------------------------------------
+
+def _run_nodes(ros: RosSide, env: dict, log_dir: str, mode: str, duration: float, rate: float | None,
+               timeout: float) -> dict:
+    """Simulator, controller, trajectory and recorder via the launcher until the simulator ends; the simulator's
+    last /diagnostics status (real_time_factor, steps, latency_*) and the recorder's."""
+    from . import launch
+    os.makedirs(log_dir, exist_ok=True)
+    overrides = {
+        'simulator': {'duration': float(duration), 'mode': mode, 'diagnostics_period': 0.25},
+        'controller': {'wait_for_trajectory': mode == 'lockstep'},
+        'recorder': {'output': os.path.join(log_dir, 'bench.mcap'), 'diagnostics_period': 0.25},
+    }
+    common = {} if rate is None else {'controller.rate': float(rate)}
+    nodes = ('simulator', 'controller', 'trajectory', 'recorder')
+    ros.status.clear()
+    launcher = launch.Launcher(None, NAMESPACE, nodes, overrides, common, log_dir=log_dir, env=env)
+    launcher.start()
+    result = launcher.supervise(timeout=timeout, tick=lambda: ros.spin(0.05), interval=0.0)
+    ros.spin(0.3)
+    sim = ros.status.get(SIMULATOR_STATUS, (None, {}))[1]
+    rec = ros.status.get(RECORDER_STATUS, (None, {}))[1]
+    return {'ok': result.code == 0, 'reason': result.describe(), 'simulator': sim, 'recorder': rec}
+
+
+def _float(d: dict, key: str):
+    try:
+        v = float(d[key])
+    except (KeyError, TypeError, ValueError):
+        return None
+    return v if math.isfinite(v) else None
+
+
+def bench_lockstep(ros: RosSide, env: dict, log_dir: str, duration: float = 30.0,
+                   rate: float = LOCKSTEP_RATE) -> dict:
+    r = _run_nodes(ros, env, os.path.join(log_dir, 'lockstep'), 'lockstep', duration, rate,
+                   timeout=120.0 + 2.0 * duration)
+    sim = r['simulator']
+    rtf = _float(sim, 'real_time_factor')
+    out = {'ros_lockstep_rtf': rtf, 'lockstep_rate_hz': rate,
+           'lockstep_period_us': 1e6 / (rate * rtf) if rtf else None,
+           'lockstep_sim_s': _float(sim, 'sim_time'),
+           'lockstep_round_trip_median_us': _float(sim, 'latency_median_us'),
+           'lockstep_round_trip_p99_us': _float(sim, 'latency_p99_us')}
+    steps = _float(sim, 'steps')
+    odom = _float(r['recorder'], f'{NAMESPACE}/odom')
+    if steps is not None and odom is not None:
+        out['lockstep_recorded_odom_fraction'] = odom / (steps + 1)
+    if not r['ok'] or rtf is None:
+        out['lockstep_error'] = r['reason'] if not r['ok'] else 'no simulator diagnostics'
+    return out
+
+
+def bench_latency(ros: RosSide, env: dict, log_dir: str, duration: float = 8.0) -> dict:
+    r = _run_nodes(ros, env, os.path.join(log_dir, 'free_run'), 'free_run', duration, None,
+                   timeout=120.0 + 2.0 * duration)
+    sim = r['simulator']
+    lat = {'median': _float(sim, 'latency_median_us'), 'p99': _float(sim, 'latency_p99_us'),
+           'max': _float(sim, 'latency_max_us'), 'samples': int(_float(sim, 'latency_samples') or 0)}
+    out = {'latency_us': lat, 'latency_rate_hz': controller_params().rate,
+           'free_run_rtf': _float(sim, 'real_time_factor')}
+    if not r['ok'] or lat['median'] is None:
+        out['latency_error'] = r['reason'] if not r['ok'] else 'no latency on the simulator diagnostics'
+    return out
+
+
+# --- recorder throughput --------------------------------------------------------------------------------------------
+
+def _load_main():
+    """Publisher process of the recorder benchmark: 'RATE SECONDS' on stdin -> publishes nav_msgs/Odometry on
+    LOAD_TOPIC at RATE for SECONDS, then prints {"sent", "seconds", "achieved"} as a JSON line."""
+    import rclpy
+    from nav_msgs.msg import Odometry
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    rclpy.init()
+    node = rclpy.create_node('auvms_bench_load', start_parameter_services=False)
+    pub = node.create_publisher(Odometry, LOAD_TOPIC, QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+    msg = Odometry()
+    msg.header.frame_id, msg.child_frame_id = 'world', 'base_link'
+    msg.pose.pose.position.x, msg.twist.twist.linear.x = 1.0, 0.5
+    deadline = time.monotonic() + 30.0
+    while pub.get_subscription_count() < 1 and time.monotonic() < deadline:
+        time.sleep(0.05)
+    print(json.dumps({'ready': pub.get_subscription_count() >= 1}), flush=True)
+    try:
+        _publish_on_request(pub, msg)
+    except KeyboardInterrupt:
+        pass
+    node.destroy_node()
+    rclpy.try_shutdown()
+
+
+def _publish_on_request(pub, msg):
+    clock = time.perf_counter
+    for line in sys.stdin:
+        rate, seconds = float(line.split()[0]), float(line.split()[1])
+        n = max(1, int(rate * seconds))
+        k = 0
+        t0 = clock()
+        while k < n:
+            due = min(n, int((clock() - t0) * rate) + 1)
+            while k < due:
+                msg.header.stamp.nanosec = k % 1_000_000_000
+                pub.publish(msg)
+                k += 1
+            wait = k / rate - (clock() - t0)
+            if wait > 2e-4:
+                time.sleep(wait)
+        elapsed = clock() - t0
+        print(json.dumps({'sent': n, 'seconds': elapsed, 'achieved': n / elapsed}), flush=True)
+
+
+def bench_recorder(ros: RosSide, env: dict, log_dir: str, seconds: float = 2.0,
+                   max_rate: float = RECORDER_RATES[-1]) -> dict:
+    from . import launch
+    log_dir = os.path.join(log_dir, 'recorder')
+    os.makedirs(log_dir, exist_ok=True)
+    ros.status.clear()
+    launcher = launch.Launcher(None, NAMESPACE, ('recorder',), {'recorder': {
+        'output': os.path.join(log_dir, 'load.mcap'), 'topics': [LOAD_TOPIC], 'diagnostics_period': 0.2,
+        'discovery_period': 0.2}}, log_dir=log_dir, env=env)
+    launcher.start()
+    pub = NodeProcess([sys.executable, '-c', 'from auvms_control.bench import _load_main; _load_main()'], env=env,
+                      name='load', stdin=subprocess.PIPE, stdout=subprocess.PIPE)
+    steps = []
+    best, limit, error = None, None, None
+
+    def recorded():
+        st = ros.status.get(RECORDER_STATUS)
+        return None if st is None else int(st[1].get(LOAD_TOPIC, 0))
+
+    def settled(expected, timeout=10.0):
+        """The recorder's count once it reaches ``expected`` or stops growing for 1 s."""
+        last, since = recorded(), time.monotonic()
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            ros.spin(0.1)
+            now = recorded()
+            if now is not None and now >= expected:
+                return now
+            if now != last:
+                last, since = now, time.monotonic()
+            elif now is not None and time.monotonic() - since > 1.0:
+                return now
+        return recorded()
+
+    try:
+        ready = json.loads(pub.popen.stdout.readline() or '{}')
+        if not ready.get('ready'):
+            return {'recorder_msgs_per_s': None, 'recorder_error': 'the recorder never subscribed to the load'}
+        before = settled(0, timeout=5.0) or 0
+        for rate in RECORDER_RATES:
+            if rate > max_rate:
+                break
+            pub.popen.stdin.write(f'{rate} {seconds}\n'.encode())
+            pub.popen.stdin.flush()
+            done = json.loads(pub.popen.stdout.readline())
+            after = settled(before + done['sent'])
+            got = (after or 0) - before
+            before = after or before
+            lost = done['sent'] - got
+            steps.append({'rate': rate, 'achieved': round(done['achieved'], 1), 'sent': done['sent'],
+                          'recorded': got})
+            if lost > 0:
+                limit = 'recorder'
+                break
+            best = done['achieved']
+            if done['achieved'] < 0.9 * rate:
+                limit = 'publisher'  # it could not publish faster: the recorder kept up with all it got
+                break
+        else:
+            limit = 'not reached (highest rate tried)'
+    except (ValueError, OSError) as exc:
+        error = f'publisher process: {exc}'
+    finally:
+        try:
+            pub.popen.stdin.close()  # ends its loop
+            pub.wait(timeout=5.0)
+        except (OSError, subprocess.TimeoutExpired):
+            pass
+        pub.stop()
+        launcher.stop()
+    out = {'recorder_msgs_per_s': best, 'recorder_limit': limit, 'recorder_steps': steps}
+    if error:
+        out['recorder_error'] = error
+    return out
 
 
 # --- command line ----------------------------------------------------------------------------------------------
 
 def add_arguments(parser) -> None:
     parser.add_argument('--json', metavar='FILE', help='write the figures to FILE as JSON')
-    parser.add_argument('--duration', type=float, default=20.0, help='sim seconds of each closed-loop run')
     parser.add_argument('--only', nargs='+', choices=FIGURES, help='measure only these figures')
-    parser.add_argument('--scenario', default=None, help='scenario file (default auvms.yaml)')
+    parser.add_argument('--duration', type=float, default=20.0, help='sim s of the core closed loop')
+    parser.add_argument('--lockstep-duration', type=float, default=30.0, help='sim s of the ROS lockstep run')
+    parser.add_argument('--latency-duration', type=float, default=8.0,
+                        help='sim s (= wall s) of the free-run latency run')
+    parser.add_argument('--pingpong-samples', type=int, default=1000, help='round trips')
+    parser.add_argument('--recorder-seconds', type=float, default=2.0, help='s of load at each rate')
+    parser.add_argument('--recorder-max-rate', type=float, default=RECORDER_RATES[-1],
+                        help='highest load rate tried, msgs/s')
+    parser.add_argument('--domain-id', type=int, default=None, help='ROS domain of every process (default: '
+                                                                    'ROS_DOMAIN_ID, else a free one)')
+    parser.add_argument('--keep-logs', metavar='DIR', default=None, help='keep the nodes\' logs and bags in DIR')
 
 
 def run(args) -> int:
-    wanted = args.only or FIGURES
+    wanted = set(args.only or FIGURES)
     res: dict = {}
     if 'core_rtf' in wanted:
         print('bench: core closed loop ...', file=sys.stderr)
-        res.update(bench_core(args.duration, args.scenario))
-    if 'pingpong_rtt_us' in wanted or 'ros_lockstep_rtf' in wanted:
-        print('bench: rclpy ping-pong ...', file=sys.stderr)
-        res.update(bench_pingpong())
-    _print_table(res)
+        res.update(bench_core(args.duration))
+    ros_figures = wanted - {'core_rtf'}
+    if ros_figures:
+        domain_id = args.domain_id if args.domain_id is not None else pick_domain_id()
+        env = ros_environment(domain_id=domain_id)
+        res['ros_domain_id'] = domain_id
+        log_dir = args.keep_logs or tempfile.mkdtemp(prefix='auvms-bench-')
+        ros = RosSide(domain_id)
+        ros.watch_diagnostics()
+        try:
+            if 'pingpong_rtt_us' in wanted or 'ros_lockstep_rtf' in wanted:
+                print('bench: rclpy ping-pong ...', file=sys.stderr)
+                res.update(bench_pingpong(ros, env, args.pingpong_samples))
+            if 'ros_lockstep_rtf' in wanted:
+                print(f'bench: ROS lockstep at {LOCKSTEP_RATE:g} Hz, {args.lockstep_duration:g} s sim ...',
+                      file=sys.stderr)
+                res.update(bench_lockstep(ros, env, log_dir, args.lockstep_duration))
+                if res.get('lockstep_period_us') and res.get('pingpong_rtt_us'):
+                    res['lockstep_period_over_rtt'] = res['lockstep_period_us'] / res['pingpong_rtt_us']
+            if 'latency_us' in wanted:
+                print(f'bench: free-run latency, {args.latency_duration:g} s ...', file=sys.stderr)
+                res.update(bench_latency(ros, env, log_dir, args.latency_duration))
+            if 'recorder_msgs_per_s' in wanted:
+                print('bench: recorder throughput ...', file=sys.stderr)
+                res.update(bench_recorder(ros, env, log_dir, args.recorder_seconds, args.recorder_max_rate))
+        finally:
+            ros.close()
+            if not args.keep_logs:
+                shutil.rmtree(log_dir, ignore_errors=True)
+    print(format_table(res))
     if args.json:
         with open(args.json, 'w', encoding='utf-8') as fh:
             json.dump(res, fh, indent=2)
-    return 0
+            fh.write('\n')
+    errors = [k for k in res if k.endswith('_error')]
+    for k in errors:
+        print(f'bench: {k}: {res[k]}', file=sys.stderr)
+    return 1 if errors else 0
 
 
-def _print_table(res: dict) -> None:
-    rows = [(k, v) for k, v in res.items()]
-    width = max(len(k) for k, _ in rows) if rows else 10
-    for k, v in rows:
-        s = f'{v:.2f}' if isinstance(v, float) else str(v)
-        print(f'{k:<{width}}  {s}')
+# --- the table -------------------------------------------------------------------------------------------------------
+
+def _target(key: str, value) -> tuple[str, str]:
+    if key not in TARGETS or value is None:
+        return '', ''
+    op, limit = TARGETS[key]
+    ok = value >= limit if op == '>=' else value < limit
+    return f'{op} {limit:g}', 'ok' if ok else 'MISSED'
+
+
+def format_table(res: dict) -> str:
+    """The figures as an aligned table: figure, value, unit, target, met?"""
+    def num(v, digits=1):
+        return '-' if v is None else f'{v:.{digits}f}'
+
+    rows = []
+
+    def row(name, value, unit='', key=None, digits=1):
+        target, ok = _target(key or name, value)
+        rows.append((name, num(value, digits) if not isinstance(value, str) else value, unit, target, ok))
+
+    if 'core_rtf' in res:
+        row('core_rtf', res['core_rtf'], f'x real time (control {res["controller_rate_hz"]:g} Hz)')
+        row('  plant_step_us', res['plant_step_us'], 'µs per 1 kHz step', digits=2)
+        row('  controller_step_us', res['controller_step_us'], 'µs per update', digits=2)
+    if 'ros_lockstep_rtf' in res:
+        row('ros_lockstep_rtf', res['ros_lockstep_rtf'], f'x real time (control {res["lockstep_rate_hz"]:g} Hz)')
+        row('  lockstep_period_us', res.get('lockstep_period_us'), 'µs wall per control period', digits=0)
+        row('  lockstep_round_trip_median_us', res.get('lockstep_round_trip_median_us'),
+            'µs state -> commands at the simulator', digits=0)
+        if 'lockstep_recorded_odom_fraction' in res:
+            row('  lockstep_recorded_odom_fraction', res['lockstep_recorded_odom_fraction'], 'of the states',
+                digits=3)
+    if 'pingpong_rtt_us' in res:
+        row('pingpong_rtt_us', res['pingpong_rtt_us'], 'µs median rclpy round trip (the floor)', digits=0)
+        row('  pingpong_p99_us', res.get('pingpong_p99_us'), 'µs', digits=0)
+    if 'lockstep_period_over_rtt' in res:
+        row('  lockstep_period_over_rtt', res['lockstep_period_over_rtt'], 'lockstep period / ping-pong', digits=2)
+    if 'latency_us' in res:
+        lat = res['latency_us']
+        rate = res.get('latency_rate_hz')
+        row('latency_us median', lat.get('median'), f'µs free run ({rate:g} Hz, {lat.get("samples")} periods)',
+            digits=0)
+        row('latency_us p99', lat.get('p99'), 'µs', key='latency_p99_us', digits=0)
+    if 'recorder_msgs_per_s' in res:
+        row('recorder_msgs_per_s', res['recorder_msgs_per_s'], f'Odometry msgs/s without loss '
+            f'(limit: {res.get("recorder_limit")})', digits=0)
+    w = [max(len(r[i]) for r in rows) for i in range(5)] if rows else [0] * 5
+    head = ('figure', 'value', 'unit', 'target', '')
+    w = [max(w[i], len(head[i])) for i in range(5)]
+    lines = [f'{head[0]:<{w[0]}}  {head[1]:>{w[1]}}  {head[2]:<{w[2]}}  {head[3]:<{w[3]}}  {head[4]}'.rstrip()]
+    lines += [f'{r[0]:<{w[0]}}  {r[1]:>{w[1]}}  {r[2]:<{w[2]}}  {r[3]:<{w[3]}}  {r[4]}'.rstrip() for r in rows]
+    return '\n'.join(lines)
