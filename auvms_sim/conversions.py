@@ -53,8 +53,12 @@ def to_stamp(t: float) -> Time:
 
 
 def stamp_ns(stamp) -> int:
-    """builtin_interfaces/Time -> integer nanoseconds."""
-    return int(stamp.sec) * NS + int(stamp.nanosec)
+    """builtin_interfaces/Time -> integer nanoseconds; MessageError for a negative time or nanosec >= 1e9 (the
+    message type allows both; neither is a time)."""
+    sec, nanosec = int(stamp.sec), int(stamp.nanosec)
+    if sec < 0 or not 0 <= nanosec < NS:
+        raise MessageError(f'bad stamp sec={sec} nanosec={nanosec} (want sec >= 0, 0 <= nanosec < 1e9)')
+    return sec * NS + nanosec
 
 
 def ns_to_time(ns: int) -> float:
@@ -88,6 +92,26 @@ def _finite(name: str, values) -> None:
     for i, v in enumerate(values):
         if not math.isfinite(v):
             raise MessageError(f'{name}[{i}] is not finite ({v})')
+
+
+# Plausibility bounds of a measured state: far beyond anything this vehicle does (60 N thrusters: ~1.5 m/s), so
+# only a corrupt message trips them; the law is not meant for, e.g., a 1e12 m position or a 1e6 rad/s joint.
+MAX_POSITION = 1.0e4      # m, |x|, |y| of the vehicle
+MAX_SPEED = 50.0          # m/s, |u|, |v|
+MAX_RATE = 100.0          # rad/s, |r| and joint rates
+MAX_JOINT_ANGLE = 1.0e3   # rad (multi-turn joints allowed)
+
+
+def _in_range(name: str, values, limit: float) -> None:
+    for i, v in enumerate(values):
+        if abs(v) > limit:
+            raise MessageError(f'{name}[{i}] = {v:g} is out of range (|value| <= {limit:g})')
+
+
+def clamp(values, limit: float) -> tuple[np.ndarray, int]:
+    """(values clipped to +-limit, how many were beyond it): out-of-range commands are clamped, and counted."""
+    values = np.asarray(values, float)
+    return np.clip(values, -limit, limit), int(np.count_nonzero(np.abs(values) > limit))
 
 
 # --- simulator -> world: states -----------------------------------------------------------------------------------
@@ -149,16 +173,21 @@ def end_effector_msg(t: float, q: Sequence[float], mu: Sequence[float]) -> PoseS
 # --- world -> controller: states ------------------------------------------------------------------------------------
 
 def odometry_to_vehicle(msg: Odometry) -> tuple[int, np.ndarray, np.ndarray]:
-    """(stamp ns, [x, y, psi] with psi in (-pi, pi], nu = [u, v, r]) of an Odometry; MessageError if unusable."""
+    """(stamp ns, [x, y, psi] with psi in (-pi, pi], nu = [u, v, r]) of an Odometry; MessageError if unusable
+    (not finite, not a unit quaternion, beyond the MAX_* plausibility bounds, a bad stamp)."""
     p, o = msg.pose.pose.position, msg.pose.pose.orientation
     tw = msg.twist.twist
     _finite('odom pose', (p.x, p.y, o.x, o.y, o.z, o.w))
     _finite('odom twist', (tw.linear.x, tw.linear.y, tw.angular.z))
     if abs(o.x * o.x + o.y * o.y + o.z * o.z + o.w * o.w - 1.0) > 1e-3:
         raise MessageError('odom orientation is not a unit quaternion')
+    _in_range('odom position', (p.x, p.y), MAX_POSITION)
+    _in_range('odom linear velocity', (tw.linear.x, tw.linear.y), MAX_SPEED)
+    _in_range('odom angular velocity', (tw.angular.z,), MAX_RATE)
+    stamp = stamp_ns(msg.header.stamp)
     pose = np.array([p.x, p.y, quaternion_yaw(o)])
     nu = np.array([tw.linear.x, tw.linear.y, tw.angular.z])
-    return stamp_ns(msg.header.stamp), pose, nu
+    return stamp, pose, nu
 
 
 def _by_name(msg_names, values, wanted: Sequence[str], field: str, what: str) -> np.ndarray:
@@ -185,6 +214,8 @@ def joint_state_to_arm(msg: JointState) -> tuple[int, np.ndarray, np.ndarray]:
     """(stamp ns, [theta1, theta2], [theta1_dot, theta2_dot]) of the arm's JointState (names in any order)."""
     pos = _by_name(msg.name, msg.position, JOINT_NAMES, 'position', 'joint_states')
     vel = _by_name(msg.name, msg.velocity, JOINT_NAMES, 'velocity', 'joint_states')
+    _in_range('joint_states position', pos, MAX_JOINT_ANGLE)
+    _in_range('joint_states velocity', vel, MAX_RATE)
     return stamp_ns(msg.header.stamp), pos, vel
 
 
@@ -213,7 +244,8 @@ def command_msg(stamp, names: Sequence[str], effort: Sequence[float]) -> JointSt
 
 
 def parse_command(msg: JointState, names: Sequence[str], what: str) -> tuple[int, np.ndarray]:
-    """(stamp ns, efforts ordered as ``names``) of a command; MessageError (NaN/Inf, lengths, names) otherwise.
+    """(stamp ns, efforts ordered as ``names``) of a command; MessageError (NaN/Inf, lengths, names, a bad stamp)
+    otherwise. Values beyond the actuator limits are not refused here: the simulator clamps and counts them.
 
     Only ``effort`` is read; position and velocity may be empty or anything.
     """
