@@ -210,6 +210,27 @@ class Monitor:
         self.raw = {t: [] for t in self.KEEP}
         return R
 
+    def set_parameters(self, node: str, timeout: float = 30.0, **values) -> str | None:
+        """Set parameters of node ``node`` (in the namespace); None when accepted, else the reason."""
+        from rcl_interfaces.srv import SetParameters
+        from rclpy.parameter import Parameter
+        cli = self.node.create_client(SetParameters, self._full(f'{node}/set_parameters'))
+        try:
+            if not cli.wait_for_service(timeout_sec=timeout):
+                return f'{node} offers no parameter service'
+            req = SetParameters.Request()
+            req.parameters = [Parameter(k, value=v).to_parameter_msg() for k, v in values.items()]
+            fut = cli.call_async(req)
+            end = time.monotonic() + timeout
+            while not fut.done() and time.monotonic() < end:
+                self.spin(0.05)
+            if not fut.done():
+                return f'{node} did not answer'
+            bad = [r.reason for r in fut.result().results if not r.successful]
+            return '; '.join(bad) or None
+        finally:
+            self.node.destroy_client(cli)
+
     def subscribers(self, topic: str) -> int:
         """Readers of ``topic`` (relative to the namespace) in the graph, this monitor's own included."""
         return self.node.count_subscribers(self._full(topic))
@@ -371,9 +392,9 @@ def run(args) -> int:
     # contract's 10 messages for a moment (a loaded machine); they must not lose any. A long first horizon: the
     # trajectory node, started last, may take seconds to match /clock, while its first message must carry the run.
     overrides = {
-        'simulator': {'duration': duration, 'mode': 'free_run' if free_run else 'lockstep',
-                      'qos_depth': QOS_DEPTH},
-        'controller': {'wait_for_trajectory': not free_run, 'qos_depth': QOS_DEPTH},
+        # Free run starts in lockstep too (the staged start-up below) and is switched over once the loop runs.
+        'simulator': {'duration': duration, 'mode': 'lockstep', 'qos_depth': QOS_DEPTH},
+        'controller': {'qos_depth': QOS_DEPTH},
         'trajectory': {'trajectory.start_from_state': False, 'trajectory.start': [float(x) for x in mu0],
                        'trajectory.start_time': 0.0, 'trajectory.horizon': TRAJECTORY_HORIZON},
     }
@@ -402,15 +423,18 @@ def run(args) -> int:
         rec = 1 if bag else 0
         first = ['simulator'] + (['recorder'] if bag else [])
         launcher.start(first)
-        if not free_run:
-            _gate(launcher, monitor, lambda: monitor.first_state is not None
-                  and monitor.subscribers('odom') >= 1 + rec and monitor.subscribers('joint_states') >= 1 + rec)
+        _gate(launcher, monitor, lambda: monitor.first_state is not None
+              and monitor.subscribers('odom') >= 1 + rec and monitor.subscribers('joint_states') >= 1 + rec)
         launcher.start(['controller'])
-        if not free_run:
-            _gate(launcher, monitor, lambda: all(monitor.subscribers(t) >= 2 + rec for t in
-                                                 ('cmd/thrusters', 'cmd/joint_torques'))
-                  and monitor.subscribers('odom') >= 2 + rec and monitor.publishers('cmd/thrusters') >= 1)
+        _gate(launcher, monitor, lambda: all(monitor.subscribers(t) >= 2 + rec for t in
+                                             ('cmd/thrusters', 'cmd/joint_torques'))
+              and monitor.subscribers('odom') >= 2 + rec and monitor.publishers('cmd/thrusters') >= 1)
         launcher.start(['trajectory'])
+        if free_run:
+            _gate(launcher, monitor, lambda: monitor.wall_first_advance is not None, margin=0.0)
+            reason = monitor.set_parameters('simulator', mode='free_run')
+            if reason:
+                raise UserError(f'cannot switch the simulator to free run: {reason}')
         stall = {'t': -1.0, 'wall': time.monotonic()}
 
         def tick():

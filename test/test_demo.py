@@ -129,3 +129,16 @@ def test_demo_refuses_a_bad_scenario(spawn, tmp_path):
     assert proc.wait(timeout=60) == 2
     err = proc.output()[1]
     assert 'bad scenario: controller.gamma: must be positive definite' in err, err
+
+
+@pytest.mark.ros
+def test_demo_free_run(spawn, tmp_path):
+    """Free run: started in lockstep (so nothing misses the start), then switched to the real-time timer."""
+    out = tmp_path / 'demo'
+    proc = _demo(spawn, out, '--duration', 6, '--seed', 2, '--free-run')
+    assert proc.wait(timeout=120) == 0, proc.output()[1][-3000:]
+    m = json.loads((out / 'metrics.json').read_text())
+    assert m['mode'] == 'free_run' and m['samples'] == m['expected_samples'] == 1201
+    assert 'parameters changed: mode' in (out / 'logs' / 'simulator.err').read_text()
+    # It tracks: the true error is below 1 cm to stay within 5 s (SPEC §8), as in lockstep.
+    assert m['convergence_time_s'] is not None and m['convergence_time_s'] < 5.0
