@@ -10,9 +10,12 @@ Modes (parameter ``mode``):
 * ``free_run``: a wall timer advances one control period every 1 / (controller.rate * real_time_factor) s with
   the latest commands; a command older than ``command_timeout`` s of sim time is replaced by zero (said once).
 
-Commands are refused (never integrated) when they are not finite, have the wrong length or unknown names; each
-refusal is counted on /diagnostics with a throttled warning. With ``duration`` > 0 (sim s) the node stops
-cleanly (exit 0) once the simulated time reaches it.
+Commands are refused (never integrated) when they are not finite, have the wrong length, unknown or missing names
+or a bad stamp; stamped after the current state (``future_commands``), or before it (lockstep) / older than
+``command_timeout`` (free run) (``stale_commands``). Values beyond the actuator limits are clamped
+(``clamped_commands``). Each is counted on /diagnostics with a throttled warning. ``ground_truth/thrusters``
+carries the applied thrust. With ``duration`` > 0 (sim s) the node stops cleanly (exit 0) once the simulated
+time reaches it.
 """
 from __future__ import annotations
 
@@ -124,6 +127,7 @@ def all_docs() -> dict:
 TOPICS = ('/clock [rosgraph_msgs/Clock] (out)', 'joint_states [sensor_msgs/JointState] (out)',
           'odom [nav_msgs/Odometry] (out)', 'end_effector/pose [geometry_msgs/PoseStamped] (out)',
           'ground_truth/odom, ground_truth/joint_states, ground_truth/end_effector/pose (out)',
+          'ground_truth/thrusters [sensor_msgs/JointState: applied thrust N] (out)',
           'markers [visualization_msgs/MarkerArray] (out)', '/diagnostics [diagnostic_msgs/DiagnosticArray] (out)',
           'cmd/thrusters [sensor_msgs/JointState: thruster_1..4 effort N] (in)',
           'cmd/joint_torques [sensor_msgs/JointState: joint1, joint2 effort N m] (in)')
@@ -166,13 +170,15 @@ class SimulatorNode(Node):
         self.pub_gt_odom = pub(Odometry, 'ground_truth/odom', qos)
         self.pub_gt_js = pub(JointState, 'ground_truth/joint_states', qos)
         self.pub_gt_ee = pub(PoseStamped, 'ground_truth/end_effector/pose', qos)
+        self.pub_gt_thr = pub(JointState, 'ground_truth/thrusters', qos)  # the applied (lagged) thrust
         self.pub_markers = pub(MarkerArray, 'markers', qos)
         self.pub_diag = pub(DiagnosticArray, '/diagnostics', qos)
         self.create_subscription(JointState, 'cmd/thrusters', self._on_thrusters, qos)
         self.create_subscription(JointState, 'cmd/joint_torques', self._on_joint_torques, qos)
 
         self.counters = {'steps': 0, 'plant_steps': 0, 'refused_commands': 0, 'refused_thrusters': 0,
-                         'refused_joint_torques': 0, 'stale_commands': 0, 'lockstep_waits': 0,
+                         'refused_joint_torques': 0, 'stale_commands': 0, 'future_commands': 0,
+                         'clamped_commands': 0, 'lockstep_waits': 0,
                          'command_timeouts': 0, 'plant_rejected_commands': 0, 'parameter_changes_refused': 0}
         # Latest valid command per input: (stamp ns, values, sim time received).
         self.cmd = {'thrusters': None, 'joint_torques': None}
@@ -239,9 +245,26 @@ class SimulatorNode(Node):
             self._warn(key, f'command refused (not integrated): {exc} '
                             f'[{self.counters[f"refused_{key}"]} refused so far]')
             return
-        if self.cfg.node.mode == 'lockstep' and stamp != self.stamp:
-            self.counters['stale_commands'] += 1  # answers a state already left behind (e.g. a re-send)
+        lockstep = self.cfg.node.mode == 'lockstep'
+        if stamp > self.stamp:  # answers a state that was never published: a sender out of step, never integrated
+            self.counters['future_commands'] += 1
+            self._warn(f'{key}_future', f'{topic}: command stamped {stamp / cv.NS:.3f} s, after the current state '
+                                        f'({self.stamp / cv.NS:.3f} s): refused '
+                                        f'[{self.counters["future_commands"]} so far]')
             return
+        if stamp < self.stamp and (lockstep or self.stamp - stamp > cv.time_to_ns(self.cfg.node.command_timeout)):
+            # Lockstep: answers a state already left behind (e.g. a re-send). Free run: older than the timeout.
+            self.counters['stale_commands'] += 1
+            if not lockstep:
+                self._warn(f'{key}_stale', f'{topic}: command stamped {stamp / cv.NS:.3f} s answers a state older '
+                                           f'than command_timeout: refused [{self.counters["stale_commands"]} so far]')
+            return
+        limit = self.cfg.plant.thrusters.max_force if key == 'thrusters' else self.cfg.plant.motors.max_torque
+        values, beyond = cv.clamp(values, limit)
+        if beyond:
+            self.counters['clamped_commands'] += 1
+            self._warn(f'{key}_clamp', f'{topic}: {beyond} value(s) beyond +-{limit:g}: clamped '
+                                       f'[{self.counters["clamped_commands"]} commands clamped so far]')
         self.latency.received(stamp, key)
         self.cmd[key] = (stamp, values, self.plant.t)
         if self.timed_out[key]:
@@ -328,6 +351,8 @@ class SimulatorNode(Node):
             self.pub_gt_js.publish(cv.arm_state_msg(t, s.q, s.qd, s.joint_torque))
         if self.pub_gt_ee.get_subscription_count():
             self.pub_gt_ee.publish(cv.end_effector_msg(t, s.q, self.model.end_effector(s.q)))
+        if self.pub_gt_thr.get_subscription_count():
+            self.pub_gt_thr.publish(cv.joint_state_msg(t, cv.THRUSTER_NAMES, effort=s.thrust))
         mp = self.cfg.node.markers_period
         if mp > 0 and t >= self.next_marker_t - 1e-9:
             self.next_marker_t = t + mp
@@ -342,9 +367,11 @@ class SimulatorNode(Node):
         c['sim_time'] = f'{self.plant.t:.3f}'
         c['real_time_factor'] = f'{self._real_time_factor():.2f}'
         c.update(self.latency.summary())
-        refused = c['refused_commands'] + c['plant_rejected_commands']
-        level = 1 if refused or c['command_timeouts'] and any(self.timed_out.values()) else 0
-        text = 'ok' if not level else (f'{refused} commands refused' if refused else 'commands timed out')
+        refused = c['refused_commands'] + c['plant_rejected_commands'] + c['future_commands']
+        clamped = c['clamped_commands']
+        level = 1 if refused or clamped or c['command_timeouts'] and any(self.timed_out.values()) else 0
+        text = 'ok' if not level else (f'{refused} commands refused, {clamped} clamped' if refused or clamped
+                                       else 'commands timed out')
         self.pub_diag.publish(cv.diagnostics_msg(self.plant.t, f'auvms/{self.get_name()}', c, text, level))
 
     def on_shutdown(self):
