@@ -10,6 +10,14 @@ lockstep simulator then waits, which keeps runs deterministic; a free-running on
 command timeout), or zero commands when false (beyond the horizon it then holds the horizon's last point).
 When the state stops for ``state_timeout`` wall seconds it publishes zero commands once.
 A state stamp seen before is answered with the same command (a re-sent state is not integrated twice).
+
+Bad input is refused, counted on /diagnostics and warned about (throttled), never used: odom and joint_states
+that are not finite, malformed or beyond the plausibility bounds (conversions); a state stamped more than
+``stamp_tolerance`` s ahead of the clock (``future_states``) or before the last answered one (``stale_states``;
+after ``state_timeout`` without state such a state is taken as a restarted simulator and resets the law); a
+trajectory that is malformed, not in frame world, beyond the bounds, or starts ``stamp_tolerance`` s after / ends
+before the clock (``refused_trajectories``; the previous one is kept). The stamp checks against the clock apply
+once /clock has been received.
 """
 from __future__ import annotations
 
@@ -43,6 +51,7 @@ class ControllerNodeParams:
     wait_for_trajectory: bool = _b(True, 'answer no state that the trajectory does not cover (lockstep); '
                                          'false: zero commands / hold the last point')
     state_timeout: float = _f(0.5, 'pos', 'wall s without a state after which zero commands are published once')
+    stamp_tolerance: float = _f(1.0, 'pos', 'sim s a state or trajectory stamp may lead the clock (else refused)')
     diagnostics_period: float = _f(1.0, 'pos', 'wall s between /diagnostics messages')
     qos_depth: int = _i(10, 'pos', 'keep-last depth of the state and command topics')
 
@@ -98,6 +107,26 @@ TOPICS = ('odom [nav_msgs/Odometry] (in)', 'joint_states [sensor_msgs/JointState
 
 # --- helpers (pure) ------------------------------------------------------------------------------------------------
 
+MAX_TRAJECTORY_ACCELERATION = 100.0  # m/s^2: a plausibility bound, as conversions.MAX_* for states
+
+
+def check_trajectory(sampler, now: float | None, tolerance: float) -> None:
+    """ValueError unless the trajectory's points are within the plausibility bounds and, when the clock is known
+    (``now`` s; None before the first /clock), it neither starts more than ``tolerance`` s after it nor ends more
+    than ``tolerance`` s before it (a message from another run, or a clock gone wrong)."""
+    for name, values, limit in (('position', sampler.pos, cv.MAX_POSITION), ('velocity', sampler.vel, cv.MAX_SPEED),
+                                ('acceleration', sampler.acc, MAX_TRAJECTORY_ACCELERATION)):
+        worst = float(np.abs(values).max())
+        if worst > limit:
+            raise ValueError(f'{name} {worst:g} is out of range (|value| <= {limit:g})')
+    if now is None:
+        return
+    if sampler.t_start > now + tolerance:
+        raise ValueError(f'starts at {sampler.t_start:.3f} s, {sampler.t_start - now:.3f} s after the clock')
+    if sampler.t_end < now - tolerance:
+        raise ValueError(f'ended at {sampler.t_end:.3f} s, {now - sampler.t_end:.3f} s before the clock')
+
+
 def desired_at(sampler, t: float, wait: bool):
     """(mu_d, mu_dot_d, mu_ddot_d) at t from a trajectory.PointSampler, or None when the controller must wait.
 
@@ -150,7 +179,8 @@ class ControllerNode(Node):
         self.create_subscription(MultiDOFJointTrajectory, 'trajectory', self._on_trajectory, traj_qos)
 
         self.counters = {'states': 0, 'answers': 0, 'repeated_answers': 0, 'refused_odom': 0,
-                         'refused_joint_states': 0, 'trajectories': 0, 'refused_trajectories': 0,
+                         'refused_joint_states': 0, 'stale_states': 0, 'future_states': 0, 'trajectories': 0,
+                         'refused_trajectories': 0,
                          'waiting_for_trajectory': 0, 'zero_outputs': 0, 'state_timeouts': 0, 'resets': 0,
                          'parameter_changes_refused': 0}
         self.odom = None    # (stamp ns, pose, nu)
@@ -185,31 +215,62 @@ class ControllerNode(Node):
             self.get_logger().warning(text)
 
     # --- inputs -----------------------------------------------------------------------------------------------
+    def _clock_ns(self):
+        """The node's clock, ns; None before the first /clock (sim time at 0): no stamp is judged against it."""
+        now = self.get_clock().now().nanoseconds
+        return now if now > 0 else None
+
+    def _stamp_ok(self, stamp: int, what: str) -> bool:
+        """False (counted, warned) for a state stamped ahead of the clock, or before the last answered state while
+        states flow (after state_timeout without any, an earlier stamp is a restarted simulator: accepted)."""
+        now = self._clock_ns()
+        if now is not None and stamp > now + cv.time_to_ns(self.cfg.node.stamp_tolerance):
+            self.counters['future_states'] += 1
+            self._warn('future', f'{what} stamped {stamp / cv.NS:.3f} s, {(stamp - now) / cv.NS:.3f} s ahead of the '
+                                 f'clock: refused [{self.counters["future_states"]} so far]')
+            return False
+        if self.last_stamp is not None and stamp < self.last_stamp and not self.timed_out:
+            self.counters['stale_states'] += 1
+            self._warn('stale', f'{what} stamped {stamp / cv.NS:.3f} s, before the last state answered '
+                                f'({self.last_stamp / cv.NS:.3f} s): refused [{self.counters["stale_states"]} so far]')
+            return False
+        return True
+
     def _on_odom(self, msg):
         try:
-            self.odom = cv.odometry_to_vehicle(msg)
+            odom = cv.odometry_to_vehicle(msg)
         except cv.MessageError as exc:
             self.counters['refused_odom'] += 1
             self._warn('odom', f'odom refused: {exc} [{self.counters["refused_odom"]} so far]')
             return
-        self._try_pair()
+        if self._stamp_ok(odom[0], 'odom'):
+            self.odom = odom
+            self._try_pair()
 
     def _on_joint_states(self, msg):
         try:
-            self.arm = cv.joint_state_to_arm(msg)
+            arm = cv.joint_state_to_arm(msg)
         except cv.MessageError as exc:
             self.counters['refused_joint_states'] += 1
             self._warn('js', f'joint_states refused: {exc} [{self.counters["refused_joint_states"]} so far]')
             return
-        self._try_pair()
+        if self._stamp_ok(arm[0], 'joint_states'):
+            self.arm = arm
+            self._try_pair()
 
     def _on_trajectory(self, msg):
         try:
-            self.desired = sampler_from_msg(msg)
+            if msg.header.frame_id not in (cv.WORLD, ''):
+                raise ValueError(f'frame {msg.header.frame_id!r}, expected {cv.WORLD!r}')
+            sampler = sampler_from_msg(msg)
+            now = self._clock_ns()
+            check_trajectory(sampler, None if now is None else cv.ns_to_time(now), self.cfg.node.stamp_tolerance)
         except ValueError as exc:
             self.counters['refused_trajectories'] += 1
-            self._warn('traj', f'trajectory refused: {exc}')
+            self._warn('traj', f'trajectory refused (the previous one is kept): {exc} '
+                               f'[{self.counters["refused_trajectories"]} so far]')
             return
+        self.desired = sampler
         self.counters['trajectories'] += 1
         if self.pending is not None:
             state, self.pending = self.pending, None
@@ -290,7 +351,8 @@ class ControllerNode(Node):
         c = dict(self.counters)
         c.update({f'law_{k}': v for k, v in self.ctrl.stats.items()})
         c['variant'] = self.cfg.controller.variant
-        refused = c['refused_odom'] + c['refused_joint_states'] + c['refused_trajectories']
+        refused = (c['refused_odom'] + c['refused_joint_states'] + c['refused_trajectories'] + c['stale_states']
+                   + c['future_states'])
         level = 1 if refused or self.timed_out else 0
         text = 'ok' if not level else ('input refused' if refused else 'no state')
         now = self.get_clock().now().nanoseconds * 1e-9
