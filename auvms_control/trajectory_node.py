@@ -10,7 +10,8 @@ grid (the start time plus multiples of horizon_dt), so messages that overlap car
 interpolated desired state does not depend on which message the controller holds (lockstep determinism). A
 velocity step (smooth_time 0) gets an extra point 1 ns before it, so no integer-ns stamp sees it smeared.
 
-Start: mu0 is the first pose on end_effector/pose (start_from_state) or the parameter `start`; t = 0 is
+Start: mu0 is the first usable pose on end_effector/pose (start_from_state; frame world, finite, in range, not
+stamped ahead of the clock: others are counted as bad poses) or the parameter `start`; t = 0 is
 `start_time`, else the stamp of that pose, else the first /clock message.
 
 A change of the motion parameters (mode, and those of the active mode) switches to a new trajectory from the
@@ -46,6 +47,29 @@ MOTION_KEYS = {
     'hold': (),
 }
 START_KEYS = ('start', 'start_from_state', 'start_time')
+
+
+STAMP_TOLERANCE_NS = NS  # a start pose may lead this node's clock by 1 s of sim time (then: from the future)
+
+
+def _bad_pose(msg, now_ns: int) -> str | None:
+    """Why a start pose (geometry_msgs/PoseStamped) is unusable, or None: frame other than world, position not
+    finite or beyond the plausibility bound, a malformed stamp, or (once a clock runs: now_ns > 0) stamped more
+    than STAMP_TOLERANCE_NS after it."""
+    from auvms_sim.conversions import MAX_POSITION
+    x, y = msg.pose.position.x, msg.pose.position.y
+    if msg.header.frame_id not in ('world', ''):
+        return 'want frame world'
+    if not (np.isfinite(x) and np.isfinite(y)):
+        return 'not finite'
+    if max(abs(x), abs(y)) > MAX_POSITION:
+        return f'out of range (|x|, |y| <= {MAX_POSITION:g} m)'
+    sec, nanosec = msg.header.stamp.sec, msg.header.stamp.nanosec
+    if sec < 0 or not 0 <= nanosec < NS:
+        return f'bad stamp sec={sec} nanosec={nanosec}'
+    if now_ns > 0 and sec * NS + nanosec > now_ns + STAMP_TOLERANCE_NS:
+        return f'stamped {(sec * NS + nanosec - now_ns) / NS:.3f} s after the clock'
+    return None
 
 
 def _build(nested: dict) -> TrajectoryParams:
@@ -158,11 +182,12 @@ def _make_node():
 
         def _on_pose(self, msg):
             x, y = msg.pose.position.x, msg.pose.position.y
-            if msg.header.frame_id not in ('world', '') or not (np.isfinite(x) and np.isfinite(y)):
+            reason = _bad_pose(msg, self.get_clock().now().nanoseconds)
+            if reason:
                 self.bad_poses += 1
                 self.get_logger().warning(
                     f'ignored end_effector/pose #{self.bad_poses}: frame {msg.header.frame_id!r}, '
-                    f'position ({x}, {y}) (want frame world, finite)', throttle_duration_sec=5.0)
+                    f'position ({x}, {y}): {reason}', throttle_duration_sec=5.0)
                 return
             stamp = msg.header.stamp.sec * NS + msg.header.stamp.nanosec
             self.seen_ns = max(self.seen_ns, stamp)
