@@ -157,7 +157,8 @@ class ControllerNode(Node):
         self.finished = False
         self.exit_code = 0
         self.params = TypedParameters(self, all_defaults(), all_docs(), build_config, frozen_reason,
-                                      self._on_params_changed)
+                                      self._on_params_changed,
+                                      owned=tuple(f'{s}.' for s in PLANT_SECTIONS) + ('controller.',))
         self.cfg = self.params.current()  # ParamError ends the node (exit 2)
         self.params.watch()
         self.ctrl = TaskSpaceController(self.cfg.controller, self.cfg.plant)
@@ -174,8 +175,11 @@ class ControllerNode(Node):
         self.pub_error = pub(Vector3Stamped, 'controller/tracking_error', qos)
         self.pub_dist = pub(Vector3Stamped, 'controller/disturbance_estimate', qos)
         self.pub_diag = pub(DiagnosticArray, '/diagnostics', qos)
-        self.create_subscription(Odometry, 'odom', self._on_odom, qos)
-        self.create_subscription(JointState, 'joint_states', self._on_joint_states, qos)
+        # The newest state only: a controller that falls behind a free-running simulator answers the present,
+        # not a queue of past states (lockstep has one state in flight, so nothing is lost there).
+        latest = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+        self.create_subscription(Odometry, 'odom', self._on_odom, latest)
+        self.create_subscription(JointState, 'joint_states', self._on_joint_states, latest)
         self.create_subscription(MultiDOFJointTrajectory, 'trajectory', self._on_trajectory, traj_qos)
 
         self.counters = {'states': 0, 'answers': 0, 'repeated_answers': 0, 'refused_odom': 0,

@@ -10,6 +10,9 @@ Parameters that the node cannot change while running are refused with that reaso
 from __future__ import annotations
 
 import dataclasses
+import difflib
+import os
+import re
 import sys
 from typing import Callable, Iterable
 
@@ -82,11 +85,14 @@ class TypedParameters:
 
     build: returns the typed object(s) or raises ParamError. frozen(name) -> reason or None: a reason refuses any
     change of that parameter at runtime. on_change(obj, changed_names) is called after an accepted change.
+    owned: prefixes of the sections this node reads whole (``'model.'``): a parameter given for the node (params
+    file, -p) under one of them that the node does not declare is a misspelt key, refused (ParamError) rather
+    than silently ignored as ROS would. Sections other nodes read from the same shared file are not owned.
     """
 
     def __init__(self, node, defaults: dict, docs: dict, build: Callable[[dict], object],
                  frozen: Callable[[str], str | None] = lambda name: None,
-                 on_change: Callable[[object, set], None] | None = None):
+                 on_change: Callable[[object, set], None] | None = None, owned: Iterable[str] = ()):
         from rcl_interfaces.msg import ParameterDescriptor
         self.node = node
         self.names = list(defaults)
@@ -99,6 +105,12 @@ class TypedParameters:
             # message names the key, rather than refused by rclpy with a type mismatch.
             node.declare_parameter(name, default, ParameterDescriptor(
                 name=name, description=docs.get(name, ''), dynamic_typing=True))
+        owned = tuple(owned)
+        known = set(self.names)
+        for name in sorted(getattr(node, '_parameter_overrides', {})):
+            if name.startswith(owned) and name not in known:
+                close = difflib.get_close_matches(name, self.names, 1)
+                raise ParamError(name, 'unknown key' + (f' (did you mean {close[0]}?)' if close else ''))
 
     def values(self) -> dict:
         return {n: plain(self.node.get_parameter(n).value) for n in self.names}
@@ -158,6 +170,27 @@ def make_executor(context=None):
     return SingleThreadedExecutor(context=context)
 
 
+def ros_init_problem(argv) -> str | None:
+    """Why rclpy cannot start with ``argv``: a --params-file that does not exist, or rcl's own reason (a file that
+    is not a ROS parameter file, a bad ROS argument), without its C source locations. None: rclpy is initialized
+    (signal handlers: ours, see run_node)."""
+    import rclpy
+    from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+    from rclpy.signals import SignalHandlerOptions
+    for flag, path in zip(argv, argv[1:]):
+        if flag == '--params-file' and not os.path.isfile(path):
+            return f'--params-file {path}: no such file'
+    try:
+        rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    except _rclpy.RCLError as exc:
+        reason = re.sub(r', at [^,]+:\d+', '', str(exc))
+        if 'ros__parameters' in reason:
+            reason += (' (a node reads a ROS 2 parameter file, "/**: ros__parameters: ..."; a scenario that '
+                       '`extends` another goes through the launcher or auvms demo, which resolve it)')
+        return reason
+    return None
+
+
 def sim_time_args(argv):
     """argv with ``use_sim_time:=true`` given first, so that the user's own -p use_sim_time wins."""
     return [argv[0], '--ros-args', '-p', 'use_sim_time:=true', '--', *argv[1:]]
@@ -168,8 +201,9 @@ def run_node(make_node: Callable[[], object], argv=None, usage: str = '', prog: 
     """Run a node until it says it is finished (``node.finished``) or SIGINT/SIGTERM; return the exit code.
 
     ``--help`` prints ``usage`` and returns 0 without starting ROS. A ParamError while making the node
-    (bad parameter at start) prints '<prog>: bad parameter <key>: <reason>' and returns 2. ``sim_time``: the node
-    runs on /clock unless the command line says otherwise.
+    (bad parameter at start) prints '<prog>: bad parameter <key>: <reason>' and returns 2, as does a params file
+    that cannot be read ('<prog>: cannot start: <reason>'). ``sim_time``: the node runs on /clock unless the
+    command line says otherwise.
     """
     argv = list(sys.argv if argv is None else argv)
     if wants_help(argv):
@@ -182,12 +216,14 @@ def run_node(make_node: Callable[[], object], argv=None, usage: str = '', prog: 
 
     import rclpy
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-    from rclpy.signals import SignalHandlerOptions
 
     # Our own SIGINT/SIGTERM handlers: they only ask the loop to stop, so the context is still valid while the
     # node says goodbye (rclpy's would shut it down first and the last log lines would fail to reach /rosout).
     stop = []
-    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    problem = ros_init_problem(argv)
+    if problem:
+        print(f'{prog}: cannot start: {problem}', file=sys.stderr)
+        return EXIT_BAD_PARAMS
     previous = {sig: signal.signal(sig, lambda signum, frame: stop.append(signum))
                 for sig in (signal.SIGINT, signal.SIGTERM)}
     node = None

@@ -146,7 +146,7 @@ class SimulatorNode(Node):
         self.set_parameters([Parameter('use_sim_time', Parameter.Type.BOOL, False)])
 
         self.params = TypedParameters(self, all_defaults(), all_docs(), build_config, frozen_reason,
-                                      self._on_params_changed)
+                                      self._on_params_changed, owned=tuple(f'{s}.' for s in PLANT_SECTIONS))
         cfg = self.params.current()  # ParamError ends the node (exit 2) before anything is published
         self.params.watch()
         self.cfg = cfg
@@ -173,8 +173,11 @@ class SimulatorNode(Node):
         self.pub_gt_thr = pub(JointState, 'ground_truth/thrusters', qos)  # the applied (lagged) thrust
         self.pub_markers = pub(MarkerArray, 'markers', qos)
         self.pub_diag = pub(DiagnosticArray, '/diagnostics', qos)
-        self.create_subscription(JointState, 'cmd/thrusters', self._on_thrusters, qos)
-        self.create_subscription(JointState, 'cmd/joint_torques', self._on_joint_torques, qos)
+        # Only the newest command counts (lockstep has one in flight; free run applies the latest): a reader of
+        # depth 1 drops a backlog instead of replaying it.
+        latest = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+        self.create_subscription(JointState, 'cmd/thrusters', self._on_thrusters, latest)
+        self.create_subscription(JointState, 'cmd/joint_torques', self._on_joint_torques, latest)
 
         self.counters = {'steps': 0, 'plant_steps': 0, 'refused_commands': 0, 'refused_thrusters': 0,
                          'refused_joint_torques': 0, 'stale_commands': 0, 'future_commands': 0,
