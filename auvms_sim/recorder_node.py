@@ -24,9 +24,9 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
 
 from auvms_sim.bag import QOS_ENUMS, BagError, BagWriter, qos_profile
+from auvms_sim.nodeutil import ros_init_problem
 
 PARAMS_HELP = """\
 parameters (--ros-args -p NAME:=VALUE):
@@ -284,7 +284,10 @@ def main(argv=None):
     # write in half; the loop below then drains and finalizes.
     signal.signal(signal.SIGINT, request_stop)
     signal.signal(signal.SIGTERM, request_stop)
-    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    problem = ros_init_problem(argv)  # a missing or unparsable --params-file: one line, no traceback
+    if problem:
+        print(f'recorder: error: {problem}', file=sys.stderr)
+        return 2
     node = None
     try:
         try:
