@@ -53,20 +53,20 @@ def module_exists(entry_point: str) -> bool:
 # --- the scenario as one ROS parameter file ----------------------------------------------------------------------
 
 def scenario_parameters(scenario: str | None) -> dict:
-    """The scenario (file name or path) as one nested dict, checked: the plant and controller sections go
-    through their dataclasses (ParamError names the key), which also types them the way ROS wants (floats
-    written as floats, homogeneous lists)."""
+    """The scenario (file name or path) as one nested dict, checked: the plant, controller and trajectory sections
+    go through their dataclasses (ParamError names the key), which also types them the way ROS wants (floats
+    written as floats, homogeneous lists). Every key must be there, as for ``auvms evaluate``: a missing one is
+    refused with its name, not silently replaced by the node's default (a partial scenario ``extends`` another)."""
+    from .controller import controller_params
+    from .trajectory import trajectory_params
     data = load_yaml(scenario)
-    plant = from_dict(PlantParams, {k: data[k] for k in PLANT_SECTIONS if k in data})
+    plant = from_dict(PlantParams, {k: data[k] for k in PLANT_SECTIONS if k in data}, require_all=True)
     out = dict(data)
     pd = to_dict(plant)
     for k in PLANT_SECTIONS:
         out[k] = pd[k]
-    try:
-        from .controller import ControllerParams
-    except ImportError:  # the controller core is not there: its section goes through unchecked
-        return out
-    out['controller'] = to_dict(from_dict(ControllerParams, data.get('controller'), 'controller.'))
+    out['controller'] = to_dict(controller_params(data))
+    out['trajectory'] = to_dict(trajectory_params(data))
     return out
 
 
