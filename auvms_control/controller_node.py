@@ -30,6 +30,7 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Vector3Stamped, WrenchStamped
 from nav_msgs.msg import Odometry
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
@@ -198,8 +199,11 @@ class ControllerNode(Node):
         self.last_state_wall = None
         self.timed_out = False
         self._warned_at = {}
-        self.create_timer(0.1, self._check_state_timeout)
-        self.create_timer(self.cfg.node.diagnostics_period, self._publish_diagnostics)
+        # On wall time, not the node's (sim) clock: when the simulator stops, /clock stops with its state, and a
+        # sim-time timer would never see the state go stale.
+        wall = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(0.1, self._check_state_timeout, clock=wall)
+        self.create_timer(self.cfg.node.diagnostics_period, self._publish_diagnostics, clock=wall)
         self.get_logger().info(f'variant {self.cfg.controller.variant} at {self.cfg.controller.rate:g} Hz')
 
     # --- parameters -------------------------------------------------------------------------------------------
@@ -341,8 +345,8 @@ class ControllerNode(Node):
         self._publish(stamp, np.zeros(4), np.zeros(2))
 
     def _check_state_timeout(self):
-        if self.last_state_wall is None or self.timed_out:
-            return
+        if self.last_state_wall is None or self.timed_out or self.pending is not None:
+            return  # (pending: a state came, the wait is for a trajectory that covers it)
         if time.monotonic() - self.last_state_wall > self.cfg.node.state_timeout:
             self.timed_out = True
             self.counters['state_timeouts'] += 1
