@@ -1,0 +1,150 @@
+"""Shared by the robustness tests: an rclpy probe node in the test process (injects messages into real node
+processes and records what they publish), message builders, and /diagnostics reading.
+
+The probe has its own rclpy Context, so it never disturbs another test's default context; it runs on this test
+run's ROS_DOMAIN_ID with discovery on localhost (conftest sets both in os.environ).
+"""
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parent.parent
+CONFIG = REPO / 'config' / 'auvms.yaml'
+NS = '/auvms'
+SEC = 1_000_000_000
+
+
+def node_proc(spawn, name, *, overrides=None, params_file=CONFIG, proc_name=None, remaps=None):
+    """A real node process (the launcher's command line), its output in the test's log files."""
+    from auvms_control.launch import node_argv
+    return spawn(node_argv(name, str(params_file), NS, overrides, remaps), name=proc_name or name)
+
+
+def stamp_of(msg) -> int:
+    return int(msg.header.stamp.sec) * SEC + int(msg.header.stamp.nanosec)
+
+
+def time_msg(ns: int):
+    from builtin_interfaces.msg import Time
+    return Time(sec=int(ns // SEC), nanosec=int(ns % SEC))
+
+
+class Probe:
+    """An rclpy node in this process: ``publisher`` to inject, ``record`` to keep (receive wall time, msg)."""
+
+    def __init__(self, name='probe', namespace=NS):
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        self.ctx = rclpy.Context()
+        rclpy.init(context=self.ctx)
+        self.node = rclpy.create_node(name, namespace=namespace, context=self.ctx)
+        self.executor = SingleThreadedExecutor(context=self.ctx)
+        self.executor.add_node(self.node)
+        self.records = {}
+
+    @staticmethod
+    def qos(depth=10, latched=False):
+        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+        return QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE,
+                          durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
+
+    def publisher(self, msg_type, topic, depth=10, latched=False):
+        return self.node.create_publisher(msg_type, topic, self.qos(depth, latched))
+
+    def record(self, msg_type, topic, depth=1000, latched=False) -> list:
+        out = self.records.setdefault(topic, [])
+        self.node.create_subscription(msg_type, topic, lambda m: out.append((time.monotonic(), m)),
+                                      self.qos(depth, latched))
+        return out
+
+    def spin(self, seconds: float):
+        end = time.monotonic() + seconds
+        while True:
+            self.executor.spin_once(timeout_sec=0.01)
+            if time.monotonic() >= end:
+                return
+
+    def spin_until(self, predicate, timeout: float) -> bool:
+        end = time.monotonic() + timeout
+        while not predicate():
+            if time.monotonic() > end:
+                return False
+            self.executor.spin_once(timeout_sec=0.02)
+        return True
+
+    def wait_matched(self, publishers, timeout=30.0, margin=0.5):
+        """Every publisher has a subscriber (then ``margin`` s more: the reader's side of the match may lag)."""
+        ok = self.spin_until(lambda: all(p.get_subscription_count() > 0 for p in publishers), timeout)
+        assert ok, 'no subscriber matched: ' + ', '.join(p.topic_name for p in publishers
+                                                          if p.get_subscription_count() == 0)
+        self.spin(margin)
+
+    def close(self):
+        import rclpy
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.ctx)
+
+
+def diagnostics(records, node: str) -> list[dict]:
+    """The key/value dicts (plus 'level' and 'message') of every status named .../<node> in recorded /diagnostics."""
+    out = []
+    for _, msg in records:
+        for st in msg.status:
+            if st.name.rstrip('/').endswith(node):
+                d = {kv.key: kv.value for kv in st.values}
+                d['level'] = st.level[0] if isinstance(st.level, (bytes, bytearray)) else int(st.level)
+                d['message'] = st.message
+                out.append(d)
+    return out
+
+
+def joint_state(stamp_ns, names, position=(), velocity=(), effort=()):
+    from sensor_msgs.msg import JointState
+    m = JointState()
+    m.header.stamp = time_msg(stamp_ns)
+    m.name = list(names)
+    m.position = [float(v) for v in position]
+    m.velocity = [float(v) for v in velocity]
+    m.effort = [float(v) for v in effort]
+    return m
+
+
+def hold_trajectory(position, t0_ns, t1_ns, frame='world'):
+    """A MultiDOFJointTrajectory that holds ``position`` from t0 to t1 (two points, at rest)."""
+    from geometry_msgs.msg import Transform, Twist
+    from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
+    msg = MultiDOFJointTrajectory()
+    msg.header.stamp = time_msg(t0_ns)
+    msg.header.frame_id = frame
+    msg.joint_names = ['end_effector']
+    for dt in (0, t1_ns - t0_ns):
+        pt = MultiDOFJointTrajectoryPoint()
+        tr = Transform()
+        tr.translation.x, tr.translation.y = float(position[0]), float(position[1])
+        tr.rotation.w = 1.0
+        pt.transforms, pt.velocities, pt.accelerations = [tr], [Twist()], [Twist()]
+        pt.time_from_start.sec, pt.time_from_start.nanosec = int(dt // SEC), int(dt % SEC)
+        msg.points.append(pt)
+    return msg
+
+
+def all_finite(values) -> bool:
+    return bool(np.all(np.isfinite(np.asarray(values, float))))
+
+
+def odom_values(msg):
+    p, o, t = msg.pose.pose.position, msg.pose.pose.orientation, msg.twist.twist
+    return [p.x, p.y, o.z, o.w, t.linear.x, t.linear.y, t.angular.z]
+
+
+def count_lines(text: str, fragment: str) -> int:
+    return sum(1 for line in text.splitlines() if fragment in line)
+
+
+def isclose(a, b, tol):
+    return math.isclose(a, b, abs_tol=tol)
