@@ -1,0 +1,183 @@
+"""Property-based tests (hypothesis) of the message -> core converters the nodes use on their inputs (no DDS).
+
+Random messages (NaN, +-Inf, huge and ordinary values; random, repeated, unknown or missing names; random
+lengths; any stamp the message type allows) go into:
+
+* conversions.odometry_to_vehicle, joint_state_to_arm, parse_command (simulator and controller inputs), then
+  state_from_messages on what they accept;
+* trajectory.sampler_from_msg followed by the controller node's check_trajectory (its trajectory input).
+
+Each either returns finite values within the documented bounds or raises the documented refusal (MessageError,
+a ValueError, for conversions; ValueError for trajectories). Anything else, or a NaN/Inf getting through, fails.
+"""
+import math
+
+import numpy as np
+from hypothesis import HealthCheck, event, given, settings
+from hypothesis import strategies as st
+
+from auvms_sim import conversions as cv
+
+SETTINGS = settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+
+SPECIAL = [math.nan, math.inf, -math.inf, 0.0, -0.0, 1e308, -1e308, 5e-324, 1e4, 1e4 + 1e-9, 50.0, 100.0]
+# Ordinary values most of the time (so that whole messages get through and their outputs are checked), special
+# and arbitrary ones often.
+ordinary = st.floats(-3.0, 3.0)
+values = st.one_of(ordinary, ordinary, ordinary, st.sampled_from(SPECIAL), st.floats(allow_nan=True, allow_infinity=True))
+NAMES = list(cv.JOINT_NAMES) + list(cv.THRUSTER_NAMES) + ['elbow', 'thruster_5', '', 'JOINT1']
+sec = st.one_of(st.integers(0, 10**6), st.integers(-2**31, 2**31 - 1))  # anything the type holds, often a time
+nanosec = st.one_of(st.integers(0, 10**9 - 1), st.integers(0, 2**32 - 1))
+
+
+def _stamp(draw, m, clean):
+    m.header.stamp.sec = draw(st.integers(0, 10**6) if clean else sec)
+    m.header.stamp.nanosec = draw(st.integers(0, 10**9 - 1) if clean else nanosec)
+
+
+@st.composite
+def odometries(draw):
+    from nav_msgs.msg import Odometry
+    m = Odometry()
+    clean = draw(st.booleans())  # ordinary values only (most get through), or anything
+    _stamp(draw, m, clean)
+    values_ = ordinary if clean else values
+    p, o, t = m.pose.pose.position, m.pose.pose.orientation, m.twist.twist
+    p.x, p.y, p.z = draw(values_), draw(values_), draw(values_)
+    if clean or draw(st.booleans()):  # a unit quaternion (the usual case), else anything
+        yaw = draw(st.floats(-10.0, 10.0))
+        o.x, o.y, o.z, o.w = 0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2)
+    else:
+        o.x, o.y, o.z, o.w = draw(values), draw(values), draw(values), draw(values)
+    t.linear.x, t.linear.y, t.angular.z = draw(values_), draw(values_), draw(values_)
+    return m
+
+
+@st.composite
+def joint_states(draw, names=NAMES):
+    from sensor_msgs.msg import JointState
+    m = JointState()
+    clean = draw(st.booleans())
+    _stamp(draw, m, clean)
+    if clean or draw(st.booleans()):  # the right names in some order (then lengths and values are what varies)
+        m.name = draw(st.permutations(list(names[:2]) if names is NAMES else list(names)))
+    else:
+        m.name = draw(st.lists(st.sampled_from(NAMES), max_size=6))
+    n = len(m.name)
+    for field in ('position', 'velocity', 'effort'):
+        k = n if clean else draw(st.sampled_from([n, n, n, 0, max(0, n - 1), n + 1]))
+        setattr(m, field, draw(st.lists(ordinary if clean else values, min_size=k, max_size=k)))
+    return m
+
+
+def _check_stamp(stamp, msg):
+    s, ns = msg.header.stamp.sec, msg.header.stamp.nanosec
+    assert isinstance(stamp, int) and stamp == s * cv.NS + ns and s >= 0 and ns < cv.NS
+
+
+@SETTINGS
+@given(odometries(), st.one_of(st.none(), st.sampled_from([math.nan, math.inf]), st.floats(-1e3, 1e3)))
+def test_odometry_to_vehicle_is_finite_or_refused(msg, previous_psi):
+    try:
+        stamp, pose, nu = cv.odometry_to_vehicle(msg)
+    except cv.MessageError:
+        event('refused')
+        return
+    event('accepted')
+    _check_stamp(stamp, msg)
+    assert pose.shape == (3,) and nu.shape == (3,)
+    assert np.isfinite(pose).all() and np.isfinite(nu).all()
+    assert np.abs(pose[:2]).max() <= cv.MAX_POSITION and -math.pi <= pose[2] <= math.pi
+    assert np.abs(nu[:2]).max() <= cv.MAX_SPEED and abs(nu[2]) <= cv.MAX_RATE
+    # ... and the generalized state the controller builds from it (with any arm state it accepts) is finite.
+    q, qd = cv.state_from_messages(pose, nu, np.array([0.6, -1.2]), np.array([0.0, 0.1]), previous_psi)
+    assert np.isfinite(q).all() and np.isfinite(qd).all()
+    if previous_psi is not None and math.isfinite(previous_psi):
+        assert abs(q[2] - previous_psi) <= math.pi + 1e-9  # unwrapped next to the previous heading
+
+
+@SETTINGS
+@given(joint_states())
+def test_joint_state_to_arm_is_finite_or_refused(msg):
+    try:
+        stamp, pos, vel = cv.joint_state_to_arm(msg)
+    except cv.MessageError:
+        event('refused')
+        return
+    event('accepted')
+    _check_stamp(stamp, msg)
+    assert sorted(msg.name) == sorted(cv.JOINT_NAMES)
+    assert pos.shape == (2,) and vel.shape == (2,)
+    assert np.isfinite(pos).all() and np.isfinite(vel).all()
+    assert np.abs(pos).max() <= cv.MAX_JOINT_ANGLE and np.abs(vel).max() <= cv.MAX_RATE
+    index = {n: i for i, n in enumerate(msg.name)}
+    assert list(pos) == [msg.position[index[n]] for n in cv.JOINT_NAMES]  # ordered by name
+
+
+@SETTINGS
+@given(st.sampled_from([cv.THRUSTER_NAMES, cv.JOINT_NAMES]), st.data())
+def test_parse_command_is_finite_or_refused_and_clamp_bounds_it(names, data):
+    msg = data.draw(joint_states(names))
+    try:
+        stamp, effort = cv.parse_command(msg, names, 'cmd')
+    except cv.MessageError:
+        event('refused')
+        return
+    event('accepted')
+    _check_stamp(stamp, msg)
+    assert effort.shape == (len(names),) and np.isfinite(effort).all()
+    clamped, beyond = cv.clamp(effort, 60.0)
+    assert np.abs(clamped).max() <= 60.0 and beyond == int(np.sum(np.abs(effort) > 60.0))
+    assert np.array_equal(clamped[np.abs(effort) <= 60.0], effort[np.abs(effort) <= 60.0])
+
+
+@st.composite
+def trajectories(draw):
+    from geometry_msgs.msg import Transform, Twist
+    from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
+    m = MultiDOFJointTrajectory()
+    m.header.stamp.sec = draw(sec.filter(lambda s: s >= 0))
+    m.header.stamp.nanosec = draw(nanosec)
+    m.header.frame_id = 'world'
+    clean = draw(st.booleans())  # as a publisher sends them (most get through), or anything
+    names = [['end_effector'], ['tool', 'end_effector']]
+    m.joint_names = draw(st.sampled_from(names if clean else names + [['tool'], []]))
+    small = st.floats(-5.0, 5.0) if clean else st.one_of(st.floats(-5.0, 5.0), values)
+    # Point times (ms after the stamp): increasing, or in any order, repeats included.
+    times = draw(st.lists(st.integers(0, 100_000), min_size=1 if clean else 0, max_size=5))
+    if clean or draw(st.booleans()):
+        times = sorted(set(times))
+    for ms in times:
+        pt = MultiDOFJointTrajectoryPoint()
+        k = len(m.joint_names) if clean else draw(st.sampled_from([len(m.joint_names), 0]))
+        tr, tw, ta = [], [], []
+        for _ in range(k):
+            a, b, c = Transform(), Twist(), Twist()
+            a.translation.x, a.translation.y = draw(small), draw(small)
+            b.linear.x, b.linear.y = draw(small), draw(small)
+            c.linear.x, c.linear.y = draw(small), draw(small)
+            tr.append(a), tw.append(b), ta.append(c)
+        pt.transforms, pt.velocities, pt.accelerations = tr, tw, ta
+        pt.time_from_start.sec, pt.time_from_start.nanosec = ms // 1000, (ms % 1000) * 1_000_000
+        m.points.append(pt)
+    return m
+
+
+@SETTINGS
+@given(trajectories(), st.one_of(st.none(), st.floats(-5.0, 105.0)), st.lists(st.floats(-1e10, 1e10), max_size=5))
+def test_trajectory_from_message_is_finite_or_refused(msg, now_offset, times):
+    from auvms_control.controller_node import check_trajectory
+    from auvms_control.trajectory import sampler_from_msg
+    stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+    now = None if now_offset is None else stamp + now_offset  # the clock near the message's times, or unknown
+    try:
+        sampler = sampler_from_msg(msg)
+        check_trajectory(sampler, now, 1.0)
+    except ValueError:
+        event('refused')
+        return
+    event('accepted')
+    assert np.all(np.diff(sampler.times) > 0)
+    for t in [sampler.t_start, sampler.t_end, *times]:
+        for part in sampler.sample(t):
+            assert part.shape == (2,) and np.isfinite(part).all(), (t, part)
