@@ -48,6 +48,10 @@ thruster lag and joint friction (stick-slip of the held posture); the estimate's
 reaches tau_ct through M_mu (2 Gamma + Kc) mu_tilde_dot: lower Gamma and Kc keep the estimate within ~6 % at the
 same ~1 mm RMS that Gamma = 3, Kc = 10 gives, and Ko = 40 rather than 20 follows the friction steps faster.
 
+Backends (``simulation.backend``, or ``backend=``): ``reference`` runs the law in NumPy (``_compute_reference``, the
+definition) on the Pinocchio model; ``fast`` (the default) runs the same operations compiled in one call
+(``fastlaw.law``, ~5x less per update; test_controller compares the two).
+
 Robustness: a non-finite or wrongly shaped input, or a numerical failure, holds the last safe output (zeros
 before the first one), leaves the internal state untouched and is counted in ``stats``.
 """
@@ -63,12 +67,14 @@ from auvms_sim.model import NQ, AUVMSModel
 from auvms_sim.params import (ParamError, PlantParams, _b, _f, _s, _v, from_dict, load_yaml, register)
 
 from .allocation import ThrusterAllocation
+from . import fastlaw
 from .estimator import FORMS, UncertaintyEstimator
 from .task_model import ModelTerms, TaskModel  # noqa: F401 (ModelTerms: re-exported for the tools)
 
 VARIANTS = ('pid', 'paper_no_estimator', 'paper', 'paper_nullspace')
 ESTIMATOR_VARIANTS = ('paper', 'paper_nullspace')
 GAIN_KEYS = ('gamma', 'kc', 'ko', 'pid_kp', 'pid_ki', 'pid_kd')
+INPUT_SHAPES = [(NQ,), (NQ,), (2,), (2,), (2,)]  # q, q_dot, mu_d, mu_dot_d, mu_ddot_d
 
 
 @register
@@ -175,11 +181,14 @@ def _wrap(a: float) -> float:
 class TaskSpaceController:
     """The controller core. ``reset`` then ``update`` at ``params.rate``; see the module docstring."""
 
-    def __init__(self, params: ControllerParams, plant: PlantParams):
+    def __init__(self, params: ControllerParams, plant: PlantParams, backend: str | None = None):
+        """backend: ``fast`` (the compiled law and task model) or ``reference`` (NumPy over Pinocchio); default
+        the plant's ``simulation.backend``."""
         params.check('controller.')
         self.params = params
+        self.backend = plant.simulation.backend if backend is None else backend
         self.model = AUVMSModel(plant.model.scaled(params.model_scale))
-        self.task = TaskModel(self.model, plant.simulation.backend)
+        self.task = TaskModel(self.model, self.backend)
         self.terms = self.task.terms
         self.period = 1.0 / params.rate
         self.allocation = ThrusterAllocation(thruster_matrix(plant.thrusters), plant.thrusters.max_force,
@@ -187,15 +196,29 @@ class TaskSpaceController:
         self.max_torque = plant.motors.max_torque
         self.Gamma = params.gain('gamma')
         self.Gamma2 = self.Gamma @ self.Gamma
+        self.two_Gamma = 2.0 * self.Gamma
         self.Kc = params.gain('kc')
         self.Kp, self.Ki, self.Kd = (params.gain(k) for k in ('pid_kp', 'pid_ki', 'pid_kd'))
         self.estimator = UncertaintyEstimator(params.gain('ko'), params.estimator, params.estimate_limit)
         self.K0 = np.array(params.nullspace_stiffness, float)
         self.D0 = np.array(params.nullspace_damping, float)
         self.I0 = np.array(params.nullspace_integral, float)
+        if self.backend == 'fast':
+            self._compute = self._compute_fast
+            # fastlaw.law's constants, in its order
+            self._law_constants = (
+                self.task.terms.P, np.array([self.two_Gamma, self.Gamma2, self.Kc, self.Kp, self.Ki, self.Kd,
+                                             self.estimator.Ko]),
+                np.array([self.K0, self.D0, self.I0]), np.array(params.posture, float),
+                params.variant == 'pid', params.has_estimator, params.uses_nullspace, FORMS.index(params.estimator),
+                params.integral_limit, params.nullspace_integral_limit, self.estimator.limit,
+                self.allocation.max_force, self.max_torque, self.allocation.B, self.allocation.subset_pinvs())
+        else:
+            self._compute = self._compute_reference
         self.stats = {'updates': 0, 'held': 0, 'nonfinite_input': 0, 'bad_shape': 0, 'numerical_failure': 0,
                       'saturated': 0}
         self.last_reason = None
+        self._ref_heading = None  # the heading _reference_configuration's cached offset belongs to
         self.reset(np.array(plant.initial.q, float), plant.simulation.seed)
 
     def reset(self, q, seed: int = 0) -> None:
@@ -234,9 +257,9 @@ class TaskSpaceController:
             arrays = [np.asarray(x, float) for x in (q, qd, mu_d, mud_d, mudd_d)]
         except (TypeError, ValueError):
             return self._hold('bad_shape', 'inputs are not numbers')
-        shapes = [(NQ,), (NQ,), (2,), (2,), (2,)]
-        if any(a.shape != s for a, s in zip(arrays, shapes)):
-            return self._hold('bad_shape', f'input shapes {[a.shape for a in arrays]}, expected {shapes}')
+        shapes = [a.shape for a in arrays]
+        if shapes != INPUT_SHAPES:
+            return self._hold('bad_shape', f'input shapes {shapes}, expected {INPUT_SHAPES}')
         if not math.isfinite(t) or not np.isfinite(np.concatenate(arrays)).all():
             return self._hold('nonfinite_input', 'non-finite input')
         q, qd, mu_d, mud_d, mudd_d = arrays
@@ -266,12 +289,13 @@ class TaskSpaceController:
         held.held = True
         return held
 
-    def _compute(self, t, q, qd, mu_d, mud_d, mudd_d):
+    def _compute_reference(self, t, q, qd, mu_d, mud_d, mudd_d):
         """The law: returns the output and a function that commits the integral and the time (the estimator is
-        advanced here; ``update`` restores it if the output is refused)."""
+        advanced here; ``update`` restores it if the output is refused). The definition; ``_compute_fast`` runs
+        the same operations compiled."""
         p = self.params
         dt = 0.0 if self.t_prev is None else min(max(t - self.t_prev, 0.0), p.max_gap)
-        tm = self.task_model(q, qd)
+        tm = self.task.evaluate(q, qd)
         mu, mu_dot, M_mu, J, J_bar = tm['mu'], tm['mu_dot'], tm['M_mu'], tm['J'], tm['J_bar']
 
         # State comparator; the integral is not grown while the last output saturated (anti-windup).
@@ -288,30 +312,29 @@ class TaskSpaceController:
         use_est = p.has_estimator
         tau_hat = est.estimate(M_mu, mu_dot) if use_est else np.zeros(2)
 
-        chi = e_dot + 2.0 * self.Gamma @ e + self.Gamma2 @ integral
+        chi = e_dot + self.two_Gamma @ e + self.Gamma2 @ integral
         if p.variant == 'pid':
             tau_ct = self.Kp @ e + self.Ki @ integral + self.Kd @ e_dot
         else:
-            mudd_r = mudd_d + 2.0 * self.Gamma @ e_dot + self.Gamma2 @ e
+            mudd_r = mudd_d + self.two_Gamma @ e_dot + self.Gamma2 @ e
             tau_ct = M_mu @ (mudd_r + self.Kc @ chi) - tau_hat + tm['N_mu']
 
         tau = J.T @ tau_ct
         if p.uses_nullspace:
             # Reference configuration: heading and posture held, the vehicle where that posture puts the end
             # effector on mu_d (so J q_ref ~ mu_d: the reference agrees with the task and the projection keeps it).
-            q_ref = np.array([0.0, 0.0, self.heading, *p.posture])
-            qd_zero = np.zeros(NQ)
-            q_ref[:2] = mu_d - self.terms.kinematics(q_ref, qd_zero)[0]  # vehicle -> end effector at that posture
+            q_ref = self._reference_configuration(mu_d)
             dq = q_ref - q
             dq[2] = _wrap(dq[2])
-            qd_ref = np.array([mud_d[0], mud_d[1], 0.0, 0.0, 0.0])
-            qdd_ref = np.array([mudd_d[0], mudd_d[1], 0.0, 0.0, 0.0])
             ns_step = dt * dq
             if self.last.saturated:
                 ns_step = np.where(ns_step * self.ns_integral > 0, 0.0, ns_step)
             lim = p.nullspace_integral_limit
             ns_integral = _clamp(self.ns_integral + ns_step, lim)
-            a_0 = qdd_ref + self.K0 * dq + self.D0 * (qd_ref - qd) + self.I0 * ns_integral
+            # a_0 = q_ddot_ref + K0 dq + D0 (q_dot_ref - q_dot) + I0 int(dq); q_dot_ref and q_ddot_ref are the
+            # task's rates on the vehicle position and zero elsewhere.
+            a_0 = self.K0 * dq - self.D0 * qd + self.I0 * ns_integral
+            a_0[:2] += mudd_d + self.D0[:2] * mud_d
             tau_0 = tm['M'] @ a_0 + tm['n']
             tau = tau + tau_0 - J.T @ (J_bar.T @ tau_0)
 
@@ -322,7 +345,9 @@ class TaskSpaceController:
         tj = _clamp(tau[3:], self.max_torque)
         sat = sat_f or bool(np.abs(tau[3:]).max() > self.max_torque)
         applied = self.allocation.B @ f
-        tau_applied = self.model.generalized_input(q, applied, tj)
+        # The generalized force actually applied (model.generalized_input: the body wrench back to the world).
+        X, Y = applied[0], applied[1]
+        tau_applied = np.array([c * X - s * Y, s * X + c * Y, applied[2], tj[0], tj[1]])
         tau_ct_applied = J_bar.T @ tau_applied
         if use_est:
             est.update_rate(tau_ct_applied, tm['N_mu'], tm['Mdot'] @ mu_dot, chi)
@@ -330,6 +355,48 @@ class TaskSpaceController:
         out = ControlOutput(thrusters=f, joint_torques=tj, body_wrench=wrench, applied_wrench=applied,
                             tau_ct=tau_ct, tau_ct_applied=tau_ct_applied, tau_dis_hat=tau_hat.copy(), error=e,
                             mu=mu, saturated=sat, held=False)
+
+        def commit():
+            self.integral = integral
+            if p.uses_nullspace:
+                self.ns_integral = ns_integral
+            self.t_prev = t
+
+        return out, commit
+
+    def _reference_configuration(self, mu_d) -> np.ndarray:
+        """q_ref = [mu_d - r(heading, posture), heading, posture] (a fresh array); r, the end effector seen from
+        the vehicle at that heading and posture, only changes with the heading, so it is kept."""
+        if self._ref_heading != self.heading:
+            q0 = np.array([0.0, 0.0, self.heading, *self.params.posture])
+            self._ref_offset = self.terms.kinematics(q0, np.zeros(NQ))[0]
+            self._ref_q = q0
+            self._ref_heading = self.heading
+        q_ref = self._ref_q.copy()
+        q_ref[:2] = mu_d - self._ref_offset
+        return q_ref
+
+    def _compute_fast(self, t, q, qd, mu_d, mud_d, mudd_d):
+        """``_compute_reference`` in one compiled call (fastlaw.law), with the same result and commit."""
+        p = self.params
+        dt = 0.0 if self.t_prev is None else min(max(t - self.t_prev, 0.0), p.max_gap)
+        est = self.estimator
+        eta_set = est.eta is not None
+        empty = np.empty
+        f, tj, wrench, applied = empty(4), empty(2), empty(3), empty(3)
+        tau_ct, tau_ct_applied, tau_hat, e, mu = empty(2), empty(2), empty(2), empty(2), empty(2)
+        integral, ns_integral, eta, eta_dot = empty(2), empty(NQ), empty(2), empty(2)
+        sat = fastlaw.law(q, qd, mu_d, mud_d, mudd_d, dt,
+                          self.heading, self.integral, self.ns_integral, self.last.saturated,
+                          est.eta if eta_set else est.initial, eta_set, est.eta_dot, est.initial,
+                          *self._law_constants,
+                          f, tj, wrench, applied, tau_ct, tau_ct_applied, tau_hat, e, mu, integral, ns_integral,
+                          eta, eta_dot)
+        if p.has_estimator:  # as estimate() and update_rate() leave it (update restores it if refused)
+            est.eta, est.eta_dot, est.tau_hat = eta, eta_dot, tau_hat
+        out = ControlOutput(thrusters=f, joint_torques=tj, body_wrench=wrench, applied_wrench=applied,
+                            tau_ct=tau_ct, tau_ct_applied=tau_ct_applied, tau_dis_hat=tau_hat.copy(), error=e,
+                            mu=mu, saturated=bool(sat), held=False)
 
         def commit():
             self.integral = integral

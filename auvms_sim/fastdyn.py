@@ -67,9 +67,18 @@ def pack(model: AUVMSModel) -> np.ndarray:
     return P
 
 
+WS_ROWS = 12  # rows of 5 of the scratch space of _mass_and_bias
+
+
 @njit
 def mass_and_bias(q, qd, P, M, n):
     """Fill M (5x5) with M(q) and n (5) with n(q, q_dot) (everything but M q_ddot in eq. 1)."""
+    _mass_and_bias(q, qd, P, M, n, np.empty((WS_ROWS, 5)))
+
+
+@njit
+def _mass_and_bias(q, qd, P, M, n, W):
+    """mass_and_bias with its scratch arrays in W (WS_ROWS x 5): the hot loop allocates nothing per step."""
     psi, t1, t2 = q[2], q[3], q[4]
     bx, by = P[P_BX], P[P_BY]
     L1, L2 = P[P_L1], P[P_L2]
@@ -89,7 +98,7 @@ def mass_and_bias(q, qd, P, M, n):
     # J_c = [[1, 0, jx_psi, jx_1, jx_2], [0, 1, jy_psi, jy_1, jy_2]]; S v = (-v_y, v_x).
     # link 1 CoM: c1 = p + R b + L1/2 u1
     h1 = 0.5 * L1
-    J1 = np.empty((2, 5))
+    J1 = W[0:2]
     J1[0, 0], J1[0, 1], J1[1, 0], J1[1, 1] = 1.0, 0.0, 0.0, 1.0
     J1[0, 2] = -rby - h1 * s1
     J1[1, 2] = rbx + h1 * c1
@@ -100,7 +109,7 @@ def mass_and_bias(q, qd, P, M, n):
     a1x = -w0 * w0 * rbx - h1 * w1 * w1 * c1            # J_c1_dot q_dot
     a1y = -w0 * w0 * rby - h1 * w1 * w1 * s1
     h2 = 0.5 * L2
-    J2 = np.empty((2, 5))
+    J2 = W[2:4]
     J2[0, 0], J2[0, 1], J2[1, 0], J2[1, 1] = 1.0, 0.0, 0.0, 1.0
     J2[0, 2] = -rby - L1 * s1 - h2 * s2
     J2[1, 2] = rbx + L1 * c1 + h2 * c2
@@ -126,7 +135,7 @@ def mass_and_bias(q, qd, P, M, n):
             M[i, j] += P[P_I2]
 
     # --- hydrodynamics, on rates relative to the current ------------------------------------------------------
-    qr = np.empty(5)
+    qr = W[4]
     for i in range(5):
         qr[i] = qd[i]
     qr[0] -= P[P_VCX]
@@ -140,11 +149,13 @@ def mass_and_bias(q, qd, P, M, n):
     k2 = bx * np.cos(t1 + t2) + by * np.sin(t1 + t2)
     k2p = -bx * np.sin(t1 + t2) + by * np.cos(t1 + t2)
     ct2, st2 = np.cos(t2), np.sin(t2)
-    A = np.zeros((2, 5))
+    A = W[5:7]
+    A[:] = 0.0
     A[0, 0], A[0, 1], A[0, 2] = -s1, c1, k1
     A[1, 0], A[1, 1], A[1, 2], A[1, 3] = -s2, c2, k2 + L1 * ct2, L1 * ct2
     # a_dot_i = (d a_i / d q) q_dot
-    Ad = np.zeros((2, 5))
+    Ad = W[7:9]
+    Ad[:] = 0.0
     Ad[0, 0] = -c1 * (qd[2] + qd[3])
     Ad[0, 1] = -s1 * (qd[2] + qd[3])
     Ad[0, 2] = k1p * qd[3]
@@ -152,7 +163,8 @@ def mass_and_bias(q, qd, P, M, n):
     Ad[1, 1] = -s2 * w2
     Ad[1, 2] = k2p * (qd[3] + qd[4]) - L1 * st2 * qd[4]
     Ad[1, 3] = -L1 * st2 * qd[4]
-    E = np.zeros((2, 5))
+    E = W[9:11]
+    E[:] = 0.0
     E[0, 2], E[0, 3] = 1.0, 1.0
     E[1, 2], E[1, 3], E[1, 4] = 1.0, 1.0, 1.0
     LL = (L1, L2)
@@ -184,7 +196,8 @@ def mass_and_bias(q, qd, P, M, n):
                 adot0 += Ad[i, k] * qr[k]
             p_a = m * (L * alpha + 0.5 * L * L * beta)
             # (dA/dq)^T q_dot_r, column by column (only psi, theta1, theta2 columns are nonzero)
-            g = np.zeros(5)
+            g = W[11]
+            g[:] = 0.0
             if i == 0:
                 dpsi = -c1 * qr[0] - s1 * qr[1]
                 g[2] = dpsi
@@ -248,9 +261,13 @@ def generalized_force(q, body_wrench, joint_torques, P, tau):
 @njit
 def forward_dynamics(q, qd, tau, P, qdd):
     """q_ddot = M^-1 (tau - n); tau already holds the disturbance (see generalized_force)."""
-    M = np.empty((5, 5))
-    n = np.empty(5)
-    mass_and_bias(q, qd, P, M, n)
+    _forward_dynamics(q, qd, tau, P, qdd, np.empty((5, 5)), np.empty(5), np.empty((WS_ROWS, 5)))
+
+
+@njit
+def _forward_dynamics(q, qd, tau, P, qdd, M, n, W):
+    """forward_dynamics with its scratch arrays given (M, n, W are overwritten)."""
+    _mass_and_bias(q, qd, P, M, n, W)
     for i in range(5):
         qdd[i] = tau[i] - n[i]
     cholesky_solve(M, qdd)
@@ -313,17 +330,18 @@ def task_kinematics(q, qd, P, mu, J, jdqd):
 
 
 @njit
-def _accel_power(q, qd, f, tj, P, B, qdd):
-    """q_ddot for thrust f and joint torque tj, and the input power tau . q_dot (disturbance excluded)."""
-    wrench = np.zeros(3)
-    for r in range(3):
-        for i in range(4):
-            wrench[r] += B[r, i] * f[i]
+def _accel_power(q, qd, f, tj, P, B, qdd, tau, M, n, W):
+    """q_ddot for thrust f and joint torque tj, and the input power tau . q_dot (disturbance excluded).
+    tau, M, n, W: scratch."""
+    X = Y = N = 0.0
+    for i in range(4):
+        X += B[0, i] * f[i]
+        Y += B[1, i] * f[i]
+        N += B[2, i] * f[i]
     c, s = np.cos(q[2]), np.sin(q[2])
-    tau = np.empty(5)
-    tau[0] = c * wrench[0] - s * wrench[1]
-    tau[1] = s * wrench[0] + c * wrench[1]
-    tau[2] = wrench[2]
+    tau[0] = c * X - s * Y
+    tau[1] = s * X + c * Y
+    tau[2] = N
     tau[3] = tj[0]
     tau[4] = tj[1]
     power = 0.0
@@ -335,17 +353,18 @@ def _accel_power(q, qd, f, tj, P, B, qdd):
     tau[2] += P[P_D2]
     tau[3] += P[P_D3]
     tau[4] += P[P_D4]
-    forward_dynamics(q, qd, tau, P, qdd)
+    _forward_dynamics(q, qd, tau, P, qdd, M, n, W)
     return power
 
 
 @njit
-def plant_steps(y, thr, mot, f_cmd, j_cmd, thr_decay, mot_decay, dt, n_steps, P, B,
+def plant_steps(y, thr, mot, f_cmd, j_cmd, f_lim, j_lim, thr_decay, mot_decay, dt, n_steps, P, B,
                 zf, lag, std, noise, work, z_out):
     """The plant's hot loop: n_steps of RK4 on y = [q, q_dot] with exactly discretized actuators and sensors.
 
-    Mirrors ``Plant._step_reference`` operation for operation (actuator profile at the RK4 stage times, input
-    work accumulated in the same RK4, sensor lag + the pre-drawn noise rows ``noise[k]``). Updates y, thr, mot,
+    Mirrors ``Plant._step`` operation for operation (commands saturated at +-f_lim, +-j_lim as
+    FirstOrderActuators.saturate does, actuator profile at the RK4 stage times, input work accumulated in the
+    same RK4, sensor lag + the pre-drawn noise rows ``noise[k]``). Updates y, thr, mot,
     zf, work[0] and z_out (the last measurement vector) in place. Returns the number of steps done: fewer than
     n_steps only if a step went non-finite, in which case the state is left at the last good step.
     """
@@ -366,35 +385,45 @@ def plant_steps(y, thr, mot, f_cmd, j_cmd, thr_decay, mot_decay, dt, n_steps, P,
     v3 = np.empty(5)
     qn = np.empty(5)
     vn = np.empty(5)
+    tau = np.empty(5)   # scratch of _accel_power
+    M = np.empty((5, 5))
+    nb = np.empty(5)
+    W = np.empty((WS_ROWS, 5))
+    fc = np.empty(4)
+    jc = np.empty(2)
+    for i in range(4):
+        fc[i] = min(max(f_cmd[i], -f_lim), f_lim)
+    for i in range(2):
+        jc[i] = min(max(j_cmd[i], -j_lim), j_lim)
     h = dt
     h2 = 0.5 * h
     h6 = h / 6.0
     for k in range(n_steps):
         for i in range(4):
-            d = thr[i] - f_cmd[i]
-            f0[i] = f_cmd[i] + d * thr_decay[0]
-            fm[i] = f_cmd[i] + d * thr_decay[1]
-            f1[i] = f_cmd[i] + d * thr_decay[2]
+            d = thr[i] - fc[i]
+            f0[i] = fc[i] + d * thr_decay[0]
+            fm[i] = fc[i] + d * thr_decay[1]
+            f1[i] = fc[i] + d * thr_decay[2]
         for i in range(2):
-            d = mot[i] - j_cmd[i]
-            j0[i] = j_cmd[i] + d * mot_decay[0]
-            jm[i] = j_cmd[i] + d * mot_decay[1]
-            j1[i] = j_cmd[i] + d * mot_decay[2]
+            d = mot[i] - jc[i]
+            j0[i] = jc[i] + d * mot_decay[0]
+            jm[i] = jc[i] + d * mot_decay[1]
+            j1[i] = jc[i] + d * mot_decay[2]
         q0 = y[0:5]
         v0 = y[5:10]
-        p1 = _accel_power(q0, v0, f0, j0, P, B, a1)
+        p1 = _accel_power(q0, v0, f0, j0, P, B, a1, tau, M, nb, W)
         for i in range(5):
             qs[i] = q0[i] + h2 * v0[i]
             v1[i] = v0[i] + h2 * a1[i]
-        p2 = _accel_power(qs, v1, fm, jm, P, B, a2)
+        p2 = _accel_power(qs, v1, fm, jm, P, B, a2, tau, M, nb, W)
         for i in range(5):
             qs[i] = q0[i] + h2 * v1[i]
             v2[i] = v0[i] + h2 * a2[i]
-        p3 = _accel_power(qs, v2, fm, jm, P, B, a3)
+        p3 = _accel_power(qs, v2, fm, jm, P, B, a3, tau, M, nb, W)
         for i in range(5):
             qs[i] = q0[i] + h * v2[i]
             v3[i] = v0[i] + h * a3[i]
-        p4 = _accel_power(qs, v3, f1, j1, P, B, a4)
+        p4 = _accel_power(qs, v3, f1, j1, P, B, a4, tau, M, nb, W)
         finite = True
         for i in range(5):
             qn[i] = q0[i] + h6 * (v0[i] + 2.0 * (v1[i] + v2[i]) + v3[i])

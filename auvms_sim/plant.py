@@ -103,23 +103,18 @@ class Plant:
 
     def step(self, thruster_cmd, joint_torque_cmd) -> tuple[Measurement, PlantState]:
         """Advance one dt with the commands held; returns (measurement, true state) at the new time."""
-        f_cmd = self.thrusters.saturate(self._command(thruster_cmd, 4, 'thruster command', self._zero4))
-        j_cmd = self.motors.saturate(self._command(joint_torque_cmd, 2, 'joint torque command', self._zero2))
-        if self.backend == 'fast':
-            self._steps_fast(f_cmd, j_cmd, 1)
-        else:
-            self._step(f_cmd, j_cmd)
-        return self.measurement, self.state
+        return self.advance(thruster_cmd, joint_torque_cmd, 1)
 
     def advance(self, thruster_cmd, joint_torque_cmd, n_steps: int) -> tuple[Measurement, PlantState]:
         """``n_steps`` steps with the same commands (checked and counted once); identical to n ``step`` calls."""
         if isinstance(n_steps, bool) or not isinstance(n_steps, (int, np.integer)) or n_steps < 0:
             raise ValueError(f'n_steps must be an integer >= 0, got {n_steps!r}')
-        f_cmd = self.thrusters.saturate(self._command(thruster_cmd, 4, 'thruster command', self._zero4))
-        j_cmd = self.motors.saturate(self._command(joint_torque_cmd, 2, 'joint torque command', self._zero2))
+        f_cmd = self._command(thruster_cmd, 4, 'thruster command', self._zero4)
+        j_cmd = self._command(joint_torque_cmd, 2, 'joint torque command', self._zero2)
         if self.backend == 'fast':
-            self._steps_fast(f_cmd, j_cmd, int(n_steps))
+            self._steps_fast(f_cmd, j_cmd, int(n_steps))  # saturates the commands in the kernel
         else:
+            f_cmd, j_cmd = self.thrusters.saturate(f_cmd), self.motors.saturate(j_cmd)
             for _ in range(int(n_steps)):
                 self._step(f_cmd, j_cmd)
         return self.measurement, self.state
@@ -202,7 +197,8 @@ class Plant:
         self.measurement = measurement_from_vector(t, z)
 
     def _steps_fast(self, f_cmd: np.ndarray, j_cmd: np.ndarray, n: int) -> None:
-        """``n`` steps in the compiled kernel: the same operations as ``_step`` (see fastdyn.plant_steps)."""
+        """``n`` steps in the compiled kernel: the same operations as ``_step`` (see fastdyn.plant_steps), with
+        the commands not yet saturated."""
         if n == 0:
             return
         s = self.state
@@ -212,7 +208,8 @@ class Plant:
         zf = self.sensors.filtered.copy()
         noise = self.sensors.rng.standard_normal((n, 10))  # the same stream as n draws of 10
         z = np.empty(10)
-        done = fastdyn.plant_steps(y, thr, mot, f_cmd, j_cmd, self._thr_decay, self._mot_decay, self.dt, n,
+        done = fastdyn.plant_steps(y, thr, mot, f_cmd, j_cmd, self.thrusters.limit, self.motors.limit,
+                                   self._thr_decay, self._mot_decay, self.dt, n,
                                    self._P, self.B, zf, self.sensors.lag, self.sensors.std, noise, self._work, z)
         if done:
             self._k += done
@@ -224,7 +221,7 @@ class Plant:
             self.measurement = measurement_from_vector(self.state.t, z)
         if done < n:
             # Redo the failing step in the reference to name the non-finite components.
-            self._step(f_cmd, j_cmd)
+            self._step(self.thrusters.saturate(f_cmd), self.motors.saturate(j_cmd))
             raise PlantDivergence(f'fast kernel diverged at t = {self.state.t:.6f} s but the reference did not')
 
     def _diverged(self, q, qd):

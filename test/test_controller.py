@@ -76,6 +76,49 @@ def test_fast_and_reference_task_models_agree():
             assert np.abs(a[k] - b[k]).max() < tol * scale, k
 
 
+@pytest.mark.parametrize('overrides', [
+    {'variant': 'pid'},
+    {'variant': 'pid', 'nullspace': True},
+    {'variant': 'paper_no_estimator'},
+    {'variant': 'paper'},
+    {'variant': 'paper', 'estimator': 'no_mdot'},
+    {'variant': 'paper', 'estimator': 'printed'},
+    {'variant': 'paper_nullspace'},
+    {'variant': 'paper_nullspace', 'gamma': [2.0, 0.5, 0.5, 3.0], 'estimate_limit': 4.0},
+])
+def test_compiled_law_matches_the_reference_law(overrides):
+    """The fast backend (fastlaw.law + compiled task model) against the NumPy/Pinocchio reference, update by
+    update on the same measurements: a closed loop with a 0.5 m step in mu_d that saturates the thrusters."""
+    pp = plant_params()
+    data = load_yaml(None)
+    cp = from_dict(ControllerParams, {**data['controller'], **overrides}, 'controller.')
+    fast, ref = TaskSpaceController(cp, pp, backend='fast'), TaskSpaceController(cp, pp, backend='reference')
+    plant = Plant(pp)
+    m = plant.reset()
+    fast.reset(m.q, 1)
+    ref.reset(m.q, 1)
+    traj = Trajectory(trajectory_params(data), plant.model.end_effector(plant.state.q))
+    fields = ('thrusters', 'joint_torques', 'body_wrench', 'applied_wrench', 'tau_ct', 'tau_ct_applied',
+              'tau_dis_hat', 'error', 'mu')
+    saturated = worst = 0
+    for k in range(300):
+        mu_d, mud_d, mudd_d = traj.sample(m.t)
+        if k >= 100:
+            mu_d = mu_d + [0.5, -0.3]
+        a = fast.update(m.t, m.q, m.qd, mu_d, mud_d, mudd_d)
+        b = ref.update(m.t, m.q, m.qd, mu_d, mud_d, mudd_d)
+        assert (a.saturated, a.held) == (b.saturated, b.held), k
+        for name in fields:
+            x, y = getattr(a, name), getattr(b, name)
+            worst = max(worst, np.abs(x - y).max() / max(1.0, np.abs(y).max()))
+        saturated += b.saturated
+        m, _ = plant.advance(b.thrusters, b.joint_torques, 5)
+    # Mdot comes from finite differences of different round-off (1e-8 of Mdot, see above) and reaches the
+    # estimate through eta; everything else agrees to round-off.
+    assert worst < 1e-8
+    assert saturated > 10 and fast.stats == ref.stats
+
+
 def test_dynamically_consistent_inverse():
     ctrl = TaskSpaceController(ControllerParams(), plant_params())
     tm = ctrl.task_model(np.array([0.3, -0.2, 0.4, 0.6, -1.2]), np.array([0.1, 0.2, 0.05, -0.1, 0.2]))
