@@ -20,13 +20,12 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException, ParameterUninitializedException
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from auvms_sim.bag import QOS_ENUMS, BagError, BagWriter, qos_profile
-from auvms_sim.nodeutil import ros_init_problem
+from auvms_sim.nodeutil import make_executor, ros_init_problem
 
 PARAMS_HELP = """\
 parameters (--ros-args -p NAME:=VALUE):
@@ -295,7 +294,7 @@ def main(argv=None):
         except (ConfigError, BagError) as exc:
             print(f'recorder: error: {exc}', file=sys.stderr)
             return 2
-        executor = SingleThreadedExecutor()
+        executor = make_executor()  # EventsExecutor: a fraction of the per-message cost (the recorder's limit)
         executor.add_node(node)
         while not stop and rclpy.ok():
             executor.spin_once(timeout_sec=0.1)
