@@ -20,6 +20,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import signal
 import sys
 import time
 from types import SimpleNamespace
@@ -103,7 +104,7 @@ class Monitor:
         self._rclpy = rclpy
         self._deserialize = deserialize_message
         self.context = rclpy.Context()
-        # No rclpy signal handlers: Ctrl-C stays a KeyboardInterrupt for the launcher, and the context lives on
+        # No rclpy signal handlers: the demo handles Ctrl-C itself (see spin), and the context lives on
         # to drain the last messages.
         rclpy.init(context=self.context, signal_handler_options=SignalHandlerOptions.NO)
         self.node = rclpy.create_node('demo_monitor', namespace=namespace, context=self.context,
@@ -115,6 +116,7 @@ class Monitor:
         self.records = {k: {} for k in ('mu_true', 'mu_meas', 'error', 'dist', 'thrusters', 'torques',
                                         'gt_odom', 'gt_js')}
         self.diagnostics = {}   # status name -> {key: value} (latest)
+        self.stop_requested = False
         self.sim_time = 0.0
         self.first_state = None  # wall time of the first ground-truth state
         self.wall_first_advance = None
@@ -196,9 +198,11 @@ class Monitor:
         for topic, key in (('ground_truth/end_effector/pose', 'mu_true'), ('end_effector/pose', 'mu_meas')):
             for m in each(topic):
                 R[key][ns(m)] = (m.pose.position.x, m.pose.position.y)
+        # The controller's outputs: the first answer of a stamp counts (a re-sent state gets the same answer; the
+        # zero output after its state timeout, at the end, repeats the last stamp and must not replace it).
         for topic, key in (('controller/tracking_error', 'error'), ('controller/disturbance_estimate', 'dist')):
             for m in each(topic):
-                R[key][ns(m)] = (m.vector.x, m.vector.y)
+                R[key].setdefault(ns(m), (m.vector.x, m.vector.y))
         for topic, key, names in (('cmd/thrusters', 'thrusters', cv.THRUSTER_NAMES),
                                   ('cmd/joint_torques', 'torques', cv.JOINT_NAMES)):
             for m in each(topic):
@@ -206,7 +210,7 @@ class Monitor:
                     stamp, values = cv.parse_command(m, names, topic)
                 except cv.MessageError:
                     continue
-                R[key][stamp] = tuple(values)
+                R[key].setdefault(stamp, tuple(values))
         self.raw = {t: [] for t in self.KEEP}
         return R
 
@@ -242,9 +246,13 @@ class Monitor:
         return topic if topic.startswith('/') else f'{self.node.get_namespace().rstrip("/")}/{topic}'
 
     def spin(self, budget: float = 0.05):
-        """Handle what has arrived, for about ``budget`` wall seconds."""
+        """Handle what has arrived, for about ``budget`` wall seconds. A stop request (``stop_requested``, set by
+        the demo's SIGINT/SIGTERM handler) becomes a KeyboardInterrupt here, in plain Python, never inside an
+        executor callback."""
         end = time.monotonic() + budget
         while time.monotonic() < end and self.context.ok():
+            if self.stop_requested:
+                raise KeyboardInterrupt
             self.executor.spin_once(timeout_sec=min(0.01, max(0.0, end - time.monotonic())))
 
     def real_time_factor(self) -> float | None:
@@ -267,7 +275,8 @@ def series_from_records(records: dict) -> dict:
     need = ('mu_true', 'mu_meas', 'error', 'thrusters', 'torques', 'gt_odom', 'gt_js')
     stamps = sorted(set.intersection(*(set(records[k]) for k in need)))
     have_dist = bool(stamps) and all(s in records['dist'] for s in stamps)
-    arr = {k: np.array([records[k][s] for s in stamps], float).reshape(len(stamps), -1) for k in need}
+    width = {'mu_true': 2, 'mu_meas': 2, 'error': 2, 'thrusters': 4, 'torques': 2, 'gt_odom': 6, 'gt_js': 4}
+    arr = {k: np.array([records[k][s] for s in stamps], float).reshape(len(stamps), width[k]) for k in need}
     t = np.array(stamps, dtype=np.int64) * 1e-9
     psi = np.unwrap(arr['gt_odom'][:, 2]) if len(stamps) else np.zeros(0)
     c, s = np.cos(psi), np.sin(psi)
@@ -402,6 +411,8 @@ def run(args) -> int:
     bag = None
     if launch.module_exists(launch.ENTRY_POINTS['recorder']):
         bag = os.path.join(out, 'demo.mcap')
+        if os.path.exists(bag):
+            raise UserError(f'{bag} exists (an earlier run): give another --out, or remove it')
         overrides['recorder'] = {'output': bag}
         nodes.append('recorder')
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
@@ -415,6 +426,10 @@ def run(args) -> int:
     monitor = Monitor(NAMESPACE)
     progress = Progress(duration)
     result = None
+
+    def request_stop(signum, frame):
+        monitor.stop_requested = True
+    previous = {sig: signal.signal(sig, request_stop) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         # Start-up in stages so that the monitor and the recorder see the run from t = 0 (discovery on one host
         # can take seconds): the simulator (lockstep: it re-sends the state at t = 0 until answered) and the
@@ -448,11 +463,14 @@ def run(args) -> int:
             return None
 
         result = launcher.supervise(tick=tick, interval=0.0)
+        monitor.stop_requested = False
         monitor.spin(0.5)  # what is still on its way
     except KeyboardInterrupt:
         launcher.stop()
     finally:
         launcher.stop()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
         progress.show(monitor.sim_time, monitor.real_time_factor(), force=True)
         progress.end()
     code = 130 if result is None else result.code

@@ -53,7 +53,11 @@ class SimulatorNodeParams:
     real_time_factor: float = _f(1.0, 'pos', 'free_run: sim seconds per wall second')
     command_timeout: float = _f(0.5, 'pos', 'free_run: sim s without a command after which it is zeroed')
     duration: float = _f(0.0, 'nonneg', 'sim s after which the node stops (exit 0); 0 = run until stopped')
-    lockstep_timeout: float = _f(0.5, 'pos', 'lockstep: wall s without an answer before the state is re-sent')
+    # Shorter than the controller's state_timeout (0.5 s): while the simulator lives, a controller whose answer
+    # was lost keeps getting the state re-sent and never takes the simulator for gone (its zero output would then
+    # answer the same stamp a second time).
+    lockstep_timeout: float = _f(0.2, 'pos', 'lockstep: wall s without an answer before the state is re-sent '
+                                             '(keep it below the controller state_timeout)')
     markers_period: float = _f(0.1, 'nonneg', 'sim s between MarkerArray messages; 0 = none')
     diagnostics_period: float = _f(1.0, 'pos', 'wall s between /diagnostics messages')
     qos_depth: int = _i(10, 'pos', 'keep-last depth of the publishers and subscriptions (observers that fall '
