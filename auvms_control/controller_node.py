@@ -139,6 +139,15 @@ def desired_at(sampler, t: float, wait: bool):
     return sampler.sample(t)
 
 
+def warm_up(cfg: ControllerConfig) -> None:
+    """Two updates of a throwaway controller at the initial state: the law's compiled kernels (numba cache) load
+    now, not at the first state, which would otherwise wait 0.2-0.8 s for its answer (a hole in a free run)."""
+    ctrl = TaskSpaceController(cfg.controller, cfg.plant)
+    q, zero = np.array(cfg.plant.initial.q, float), np.zeros(2)
+    for t in (0.0, ctrl.period):
+        ctrl.update(t, q, np.zeros(len(q)), zero, zero, zero)
+
+
 def carry_state(old: TaskSpaceController, new: TaskSpaceController) -> None:
     """Continue ``old``'s run with ``new``'s parameters: integrators, estimator state, time, last output."""
     for attr in ('heading', 'integral', 't_prev', 'last', 'stats'):
@@ -163,6 +172,7 @@ class ControllerNode(Node):
         self.cfg = self.params.current()  # ParamError ends the node (exit 2)
         self.params.watch()
         self.ctrl = TaskSpaceController(self.cfg.controller, self.cfg.plant)
+        warm_up(self.cfg)
         self.seed = self.cfg.plant.simulation.seed
 
         qos = QoSProfile(depth=self.cfg.node.qos_depth, reliability=ReliabilityPolicy.RELIABLE,
