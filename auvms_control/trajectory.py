@@ -21,6 +21,7 @@ correction that decays to zero over ``blend_time`` s makes the switch C2 (no jum
 """
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass
 
@@ -379,6 +380,12 @@ class PointSampler:
         self.times = t
         self.pos, self.vel, self.acc = arrays
         self.t_start, self.t_end = float(t[0]), float(t[-1])
+        # Every segment's quintic, once (the controller samples one instant per control period).
+        self._knots = t.tolist()
+        if t.shape[0] > 1:
+            self._T = np.diff(t)
+            self._coeffs = np.array(_quintic_coeffs(self.pos[:-1], self.vel[:-1], self.acc[:-1],
+                                                    self.pos[1:], self.vel[1:], self.acc[1:], self._T[:, None]))
 
     def covers(self, t) -> bool:
         return self.t_start <= t <= self.t_end
@@ -393,10 +400,8 @@ class PointSampler:
             vel[at], acc[at] = self.vel[0], self.acc[0]
             return pos, vel, acc
         k = np.clip(np.searchsorted(self.times, t, side='right') - 1, 0, n - 2)
-        T = (self.times[k + 1] - self.times[k])[:, None]
-        c = _quintic_coeffs(self.pos[k], self.vel[k], self.acc[k],
-                            self.pos[k + 1], self.vel[k + 1], self.acc[k + 1], T)
-        pos, vel, acc = _quintic_eval(c, ((t - self.times[k])[:, None]) / T, T)
+        T = self._T[k][:, None]
+        pos, vel, acc = _quintic_eval(self._coeffs[:, k], ((t - self.times[k])[:, None]) / T, T)
         before, after = t < self.t_start, t > self.t_end
         pos[before], pos[after] = self.pos[0], self.pos[-1]
         vel[before | after] = 0.0
@@ -404,8 +409,14 @@ class PointSampler:
         return pos, vel, acc
 
     def sample(self, t):
-        pos, vel, acc = self.sample_many([t])
-        return pos[0], vel[0], acc[0]
+        """sample_many at one instant (the same numbers), without its array bookkeeping."""
+        t = float(t)
+        if len(self._knots) == 1 or not (self.t_start <= t <= self.t_end):  # also NaN: as sample_many does
+            pos, vel, acc = self.sample_many([t])
+            return pos[0], vel[0], acc[0]
+        k = min(bisect.bisect_right(self._knots, t) - 1, len(self._knots) - 2)
+        T = self._T[k]
+        return _quintic_eval(self._coeffs[:, k], (t - self._knots[k]) / T, T)
 
 
 def from_points(times, pos, vel, acc) -> PointSampler:
