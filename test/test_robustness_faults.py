@@ -169,3 +169,132 @@ def test_controller_zeroes_its_output_when_state_stops_and_resumes(spawn):
         assert 'Traceback' not in ctrl.output()[1]
     finally:
         probe.close()
+
+
+# --- a controller killed and restarted; recorders killed and stopped -------------------------------------------
+
+def _recorder_counts(proc) -> dict:
+    """{topic: n} the recorder logged when it closed its bag ('  /topic: n' after 'closed ...')."""
+    err = proc.output()[1]
+    tail = err[err.index('closed '):]
+    return {m.group(1): int(m.group(2)) for m in re.finditer(r'\]: +(/\S+): (\d+)$', tail, re.M)}
+
+
+def _gt_stamps(reader, topic):
+    return [(m.log_time_ns, int(d.header.stamp.sec) * SEC + int(d.header.stamp.nanosec))
+            for m, d in reader.decoded_messages([topic])]
+
+
+def test_controller_killed_and_restarted_mid_run_recovers(spawn, tmp_path):
+    from auvms_control.report import series_from_bag, task_error
+    from auvms_sim.bag import BagReader, read_recoverable
+
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import JointState
+
+    duration, settle, chunk_age = 26.0, 6.0, 0.5
+    bag_a, bag_b = tmp_path / 'a.mcap', tmp_path / 'b.mcap'
+    rec_a = node_proc(spawn, 'recorder', overrides={'output': str(bag_a)}, proc_name='recorder-a')
+    rec_b = node_proc(spawn, 'recorder', overrides={'output': str(bag_b), 'max_chunk_age': chunk_age},
+                      proc_name='recorder-b')
+    traj = node_proc(spawn, 'trajectory')
+    free = {'wait_for_trajectory': False}
+    ctrl = node_proc(spawn, 'controller', overrides=free, proc_name='controller-1')
+    for p in (rec_a, rec_b):
+        _wait_log(p, 'recording to')
+    _wait_log(ctrl, 'variant')
+    sim = node_proc(spawn, 'simulator', overrides={'mode': 'free_run', 'duration': duration})
+    # A probe watches the sim time and the first command (discovery of the new simulator can take seconds on a
+    # loaded machine): the kill comes `settle` s of sim time after the loop closed.
+    probe = Probe()
+    try:
+        first = probe.record(JointState, 'cmd/thrusters', depth=10)
+        clock = probe.record(Clock, '/clock', depth=10)
+        assert probe.spin_until(lambda: first, 60), 'the controller never answered'
+        t_first = stamp_of(first[0][1]) / SEC
+        assert probe.spin_until(lambda: clock and clock[-1][1].clock.sec + clock[-1][1].clock.nanosec * 1e-9
+                                > t_first + settle, 60)
+        ctrl.popen.send_signal(signal.SIGKILL)
+        assert ctrl.wait(timeout=10) == -signal.SIGKILL
+        probe.spin(1.0)
+        ctrl2 = node_proc(spawn, 'controller', overrides=free, proc_name='controller-2')
+        _wait_log(ctrl2, 'variant')
+        probe.spin(1.0)
+        kill_b_ns = time.time_ns()  # the recorders' log times are wall receive times
+        rec_b.popen.send_signal(signal.SIGKILL)
+        assert rec_b.wait(timeout=10) == -signal.SIGKILL
+    finally:
+        probe.close()
+    assert sim.wait(timeout=duration + 60) == 0, sim.output()[1][-3000:]
+    rec_a.popen.send_signal(signal.SIGTERM)
+    assert rec_a.wait(timeout=30) == 0
+    for p in (ctrl2, traj):
+        assert p.stop(timeout=10) == 0
+    for p in (sim, ctrl2, traj, rec_a):
+        assert 'Traceback' not in p.output()[1], p.name
+
+    # Recorder A, stopped with SIGTERM: a complete file (strict read) with the counts it logged; every state of
+    # the simulator from its first recorded one to the end, no gap: before, during and after the controller's death.
+    reader = BagReader(bag_a)
+    counts = {t: i.count for t, i in reader.topics.items()}
+    assert counts == _recorder_counts(rec_a)
+    gt = _gt_stamps(reader, '/auvms/ground_truth/odom')
+    stamps = np.array([s for _, s in gt])
+    assert stamps[-1] == int(duration * SEC) and stamps[0] < 3 * SEC
+    assert np.all(np.diff(stamps) == PERIOD), 'recorder A missed states'
+
+    S = series_from_bag(bag_a)
+    t = S['t']
+    cmd = np.isfinite(S['thrusters'][:, 0])
+    gaps = np.nonzero(np.diff(t[cmd]) > 0.5)[0]  # the controller warms up at start: no other hole than the kill
+    assert len(gaps) == 1, f'expected one gap in the commands, got {[(t[cmd][i], t[cmd][i + 1]) for i in gaps]}'
+    t_dead, t_back = t[cmd][gaps[0]], t[cmd][gaps[0] + 1]  # last command of the old, first of the new controller
+    assert t_first + settle - 0.5 < t_dead < t_first + settle + 0.5 and t_back - t_dead > 1.5, (t_dead, t_back)
+
+    # Meanwhile the simulator integrated nothing bad: finite state; thrust and joint torque zeroed after its
+    # command_timeout (0.5 s) plus the actuator lags.
+    for _, d in reader.decoded_messages(['/auvms/ground_truth/odom']):
+        assert all_finite(odom_values(d))
+    for _, d in reader.decoded_messages(['/auvms/ground_truth/joint_states']):
+        assert all_finite([*d.position, *d.velocity, *d.effort])
+    thrust = np.array([d.effort for _, d in reader.decoded_messages(['/auvms/ground_truth/thrusters'])])
+    thrust_t = np.array([stamp_of(d) for _, d in reader.decoded_messages(['/auvms/ground_truth/thrusters'])]) / SEC
+    assert all_finite(thrust)
+    idle = (thrust_t > t_dead + 1.1) & (thrust_t < t_back)
+    assert idle.sum() > 20 and np.abs(thrust[idle]).max() < 0.2, np.abs(thrust[idle]).max()
+    idle_js = (t > t_dead + 1.1) & (t < t_back)
+    assert np.abs(S['joint_effort'][idle_js]).max() < 1e-3
+    err = sim.output()[1]
+    assert 'cmd/thrusters: no command for 0.5 s (sim time): actuators commanded to zero' in err
+    assert 'cmd/thrusters: commands again' in err
+
+    # Tracking: within 1 cm before the kill; the error grew while nobody controlled; back below 1 cm for good
+    # within RECOVERY_BOUND_S of the new controller's first command.
+    e, source = task_error(S)
+    assert source.startswith('ground truth')
+    en = np.linalg.norm(e, axis=1)
+    before = (t > t_first + settle - 1.0) & (t <= t_dead)
+    assert before.sum() > 100 and en[before].max() < TRACKING_BOUND, en[before].max()
+    dead = (t > t_dead) & (t < t_back)
+    assert en[dead].max() > TRACKING_BOUND  # the fault mattered
+    above = np.nonzero((t >= t_back) & ~(en < TRACKING_BOUND))[0]
+    t_ok = t[above[-1] + 1] if len(above) else t_back
+    recovery = t_ok - t_back
+    print(f'\ncontroller dead {t_back - t_dead:.2f} s (sim), error peak {en[dead].max() * 1e3:.1f} mm, '
+          f'recovered below 1 cm {recovery:.2f} s after its first command; max error after that '
+          f'{en[t >= t_ok].max() * 1e3:.2f} mm')
+    assert recovery <= RECOVERY_BOUND_S and t[-1] - t_ok > 3.0, recovery
+
+    # Recorder B, killed with SIGKILL: its complete chunks read back; they hold every state recorder A logged
+    # from B's first one until max_chunk_age (+ the flush poll) before the kill, without a gap.
+    rb = read_recoverable(bag_b)
+    assert rb.recovered and 'no MCAP footer' in rb.error
+    got = _gt_stamps(rb, '/auvms/ground_truth/odom')
+    b_stamps = [s for _, s in got]
+    assert b_stamps and np.all(np.diff(b_stamps) == PERIOD)
+    must = {s for log, s in gt if b_stamps[0] <= s and log <= kill_b_ns - int((chunk_age + 0.5) * SEC)}
+    assert must and must <= set(b_stamps), len(must - set(b_stamps))
+    lost = [s for log, s in gt if s > b_stamps[-1] and log <= kill_b_ns]
+    print(f'recorder B (SIGKILL): {len(b_stamps)} states read back, the last {len(lost)} ({len(lost) * PERIOD / SEC:.2f} s) '
+          f'before the kill lost')
+    assert len(lost) * PERIOD <= (chunk_age + 0.5) * SEC
