@@ -177,11 +177,12 @@ class SimulatorNode(Node):
         self.pub_gt_thr = pub(JointState, 'ground_truth/thrusters', qos)  # the applied (lagged) thrust
         self.pub_markers = pub(MarkerArray, 'markers', qos)
         self.pub_diag = pub(DiagnosticArray, '/diagnostics', qos)
-        # Only the newest command counts (lockstep has one in flight; free run applies the latest): a reader of
-        # depth 1 drops a backlog instead of replaying it.
-        latest = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
-        self.create_subscription(JointState, 'cmd/thrusters', self._on_thrusters, latest)
-        self.create_subscription(JointState, 'cmd/joint_torques', self._on_joint_torques, latest)
+        # Commands in order (a queue, not only the newest): in lockstep the answer of a state must be taken before
+        # anything the controller sends after it for the same stamp (its zero output after a state timeout) could
+        # replace it. A backlog costs little here (free run only keeps the latest; nothing is integrated per
+        # command).
+        self.create_subscription(JointState, 'cmd/thrusters', self._on_thrusters, qos)
+        self.create_subscription(JointState, 'cmd/joint_torques', self._on_joint_torques, qos)
 
         self.counters = {'steps': 0, 'plant_steps': 0, 'refused_commands': 0, 'refused_thrusters': 0,
                          'refused_joint_torques': 0, 'stale_commands': 0, 'future_commands': 0,

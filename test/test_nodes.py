@@ -64,7 +64,11 @@ def odom(key):
 
 def js(key, fields):
     def cb(m):
-        data[key][st(m)] = [list(m.name)] + [list(getattr(m, f)) for f in fields]
+        row = [list(m.name)] + [list(getattr(m, f)) for f in fields]
+        if key in ('thrusters', 'torques'):
+            data[key].setdefault(st(m), row)  # the answer of a state is the first (a state-timeout zero may follow)
+        else:
+            data[key][st(m)] = row
     return cb
 
 def diag(m):
