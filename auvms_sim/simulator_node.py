@@ -59,6 +59,8 @@ class SimulatorNodeParams:
     lockstep_timeout: float = _f(0.2, 'pos', 'lockstep: wall s without an answer before the state is re-sent '
                                              '(keep it below the controller state_timeout)')
     markers_period: float = _f(0.1, 'nonneg', 'sim s between MarkerArray messages; 0 = none')
+    ground_truth_period: float = _f(0.0, 'nonneg', 'sim s between ground_truth/* messages; 0 = with every state '
+                                                   '(four messages a period: a large part of its cost)')
     diagnostics_period: float = _f(1.0, 'pos', 'wall s between /diagnostics messages')
     qos_depth: int = _i(10, 'pos', 'keep-last depth of the publishers and subscriptions (observers that fall '
                                    'behind a lockstep run by more than this lose messages)')
@@ -194,6 +196,7 @@ class SimulatorNode(Node):
         self._warned_at = {}
         self.latency = LatencyMeter()  # state published -> both commands of its stamp received (/diagnostics)
         self.next_marker_t = 0.0
+        self.next_truth_t = 0.0
         self.wall_start = None
         self.sim_start = 0.0
 
@@ -353,6 +356,18 @@ class SimulatorNode(Node):
         self.pub_clock.publish(cv.clock_msg(t))
         if self.pub_ee.get_subscription_count():
             self.pub_ee.publish(cv.end_effector_msg(t, m.q, self.model.end_effector(m.q)))
+        gp = self.cfg.node.ground_truth_period
+        if gp <= 0 or t >= self.next_truth_t - 1e-9:
+            self.next_truth_t = t + gp
+            self._publish_truth(t, s)
+        mp = self.cfg.node.markers_period
+        if mp > 0 and t >= self.next_marker_t - 1e-9:
+            self.next_marker_t = t + mp
+            if self.pub_markers.get_subscription_count():
+                self.pub_markers.publish(cv.markers_msg(t, s.q, self.model.frame_positions(s.q), self.hull,
+                                                        self.link_radii))
+
+    def _publish_truth(self, t, s):
         if self.pub_gt_odom.get_subscription_count():
             self.pub_gt_odom.publish(cv.odometry_msg(t, s.q, self.model.body_velocity(s.q, s.qd)))
         if self.pub_gt_js.get_subscription_count():
@@ -361,12 +376,6 @@ class SimulatorNode(Node):
             self.pub_gt_ee.publish(cv.end_effector_msg(t, s.q, self.model.end_effector(s.q)))
         if self.pub_gt_thr.get_subscription_count():
             self.pub_gt_thr.publish(cv.joint_state_msg(t, cv.THRUSTER_NAMES, effort=s.thrust))
-        mp = self.cfg.node.markers_period
-        if mp > 0 and t >= self.next_marker_t - 1e-9:
-            self.next_marker_t = t + mp
-            if self.pub_markers.get_subscription_count():
-                self.pub_markers.publish(cv.markers_msg(t, s.q, self.model.frame_positions(s.q), self.hull,
-                                                        self.link_radii))
 
     def _publish_diagnostics(self):
         self.counters['parameter_changes_refused'] = self.params.refused
