@@ -45,6 +45,7 @@ TOPIC_TYPES = {
     'ground_truth/odom': 'nav_msgs/msg/Odometry',
     'ground_truth/joint_states': 'sensor_msgs/msg/JointState',
     'ground_truth/end_effector/pose': 'geometry_msgs/msg/PoseStamped',
+    'ground_truth/thrusters': 'sensor_msgs/msg/JointState',
     'markers': 'visualization_msgs/msg/MarkerArray',
     'cmd/thrusters': 'sensor_msgs/msg/JointState',
     'cmd/joint_torques': 'sensor_msgs/msg/JointState',
@@ -86,12 +87,13 @@ class Monitor:
     first ground-truth state (for the start-up), are read at once.
 
     ``records[key][stamp ns]`` after ``decode``: 'mu_true', 'mu_meas', 'error', 'dist' (2 each), 'thrusters'
-    (4), 'torques' (2), 'gt_odom' (x, y, psi, u, v, r), 'gt_js' (theta 2, theta_dot 2).
+    (4), 'torques' (2), 'gt_odom' (x, y, psi, u, v, r), 'gt_js' (theta 2, theta_dot 2, applied torque 2),
+    'gt_thrust' (applied thrust 4).
     """
 
     KEEP = ('ground_truth/odom', 'ground_truth/joint_states', 'ground_truth/end_effector/pose',
-            'end_effector/pose', 'controller/tracking_error', 'controller/disturbance_estimate', 'cmd/thrusters',
-            'cmd/joint_torques')
+            'ground_truth/thrusters', 'end_effector/pose', 'controller/tracking_error',
+            'controller/disturbance_estimate', 'cmd/thrusters', 'cmd/joint_torques')
 
     def __init__(self, namespace: str = NAMESPACE):
         import rclpy
@@ -114,7 +116,7 @@ class Monitor:
         self.counts = {t: 0 for t in TOPIC_TYPES}
         self.raw = {t: [] for t in self.KEEP}
         self.records = {k: {} for k in ('mu_true', 'mu_meas', 'error', 'dist', 'thrusters', 'torques',
-                                        'gt_odom', 'gt_js')}
+                                        'gt_odom', 'gt_js', 'gt_thrust')}
         self.diagnostics = {}   # status name -> {key: value} (latest)
         self.stop_requested = False
         self.sim_time = 0.0
@@ -194,7 +196,12 @@ class Monitor:
             p, o, tw = m.pose.pose.position, m.pose.pose.orientation, m.twist.twist
             R['gt_odom'][ns(m)] = (p.x, p.y, cv.quaternion_yaw(o), tw.linear.x, tw.linear.y, tw.angular.z)
         for m in each('ground_truth/joint_states'):
-            R['gt_js'][ns(m)] = (*m.position[:2], *m.velocity[:2])
+            R['gt_js'][ns(m)] = (*m.position[:2], *m.velocity[:2], *m.effort[:2])
+        for m in each('ground_truth/thrusters'):
+            try:
+                R['gt_thrust'][ns(m)] = tuple(cv.parse_command(m, cv.THRUSTER_NAMES, 'ground_truth/thrusters')[1])
+            except cv.MessageError:
+                continue
         for topic, key in (('ground_truth/end_effector/pose', 'mu_true'), ('end_effector/pose', 'mu_meas')):
             for m in each(topic):
                 R[key][ns(m)] = (m.pose.position.x, m.pose.position.y)
@@ -271,13 +278,13 @@ class Monitor:
 
 def series_from_records(records: dict) -> dict:
     """Aligned arrays at the stamps where every record is present: t, mu_d (= error + measured end effector, what
-    the controller tracked), mu_true, thrusters, joint_torques, tau_dis_hat, q_true, qd_true."""
+    the controller tracked), mu_true, thrusters, joint_torques (commanded), tau_dis_hat, q_true, qd_true, and the
+    applied thrust and joint torque (thrust_true, torque_true) when the simulator publishes them."""
     need = ('mu_true', 'mu_meas', 'error', 'thrusters', 'torques', 'gt_odom', 'gt_js')
     stamps = sorted(set.intersection(*(set(records[k]) for k in need)))
-    have_dist = bool(stamps) and all(s in records['dist'] for s in stamps)
-    width = {'mu_true': 2, 'mu_meas': 2, 'error': 2, 'thrusters': 4, 'torques': 2, 'gt_odom': 6, 'gt_js': 4}
+    width = {'mu_true': 2, 'mu_meas': 2, 'error': 2, 'thrusters': 4, 'torques': 2, 'gt_odom': 6, 'gt_js': 6}
     arr = {k: np.array([records[k][s] for s in stamps], float).reshape(len(stamps), width[k]) for k in need}
-    t = np.array(stamps, dtype=np.int64) * 1e-9
+    t = np.array(stamps, dtype=np.int64) / 1e9
     psi = np.unwrap(arr['gt_odom'][:, 2]) if len(stamps) else np.zeros(0)
     c, s = np.cos(psi), np.sin(psi)
     u, v, r = arr['gt_odom'][:, 3], arr['gt_odom'][:, 4], arr['gt_odom'][:, 5]
@@ -285,8 +292,32 @@ def series_from_records(records: dict) -> dict:
     qd = np.column_stack([c * u - s * v, s * u + c * v, r, arr['gt_js'][:, 2], arr['gt_js'][:, 3]])
     out = {'stamps': stamps, 't': t, 'mu_d': arr['error'] + arr['mu_meas'], 'mu_true': arr['mu_true'],
            'thrusters': arr['thrusters'], 'joint_torques': arr['torques'], 'q_true': q, 'qd_true': qd}
-    if have_dist:
+    if stamps and all(s in records['dist'] for s in stamps):
         out['tau_dis_hat'] = np.array([records['dist'][s] for s in stamps], float)
+    if stamps and all(s in records['gt_thrust'] for s in stamps):
+        out['thrust_true'] = np.array([records['gt_thrust'][s] for s in stamps], float)
+        out['torque_true'] = arr['gt_js'][:, 4:6]
+    return out
+
+
+def true_lumped_disturbance(series: dict, plant, ctrl_params) -> np.ndarray:
+    """tau_dis at every sample as `auvms evaluate` has it (evaluate.lumped_disturbance): the true acceleration
+    from the true state and the applied actuator forces, the controller's model at the true state."""
+    from auvms_sim.actuators import thruster_matrix
+    from auvms_sim.model import AUVMSModel
+
+    from .controller import TaskSpaceController
+    from .evaluate import lumped_disturbance
+    from .task_model import ModelTerms
+    model = AUVMSModel(plant.model)
+    truth = ModelTerms(model, plant.simulation.backend)
+    ctrl = TaskSpaceController(ctrl_params, plant)
+    fake = SimpleNamespace(model=model, B=thruster_matrix(plant.thrusters), state=None)
+    out = np.empty((len(series['t']), 2))
+    for i in range(len(out)):
+        fake.state = SimpleNamespace(q=series['q_true'][i], qd=series['qd_true'][i], thrust=series['thrust_true'][i],
+                                     joint_torque=series['torque_true'][i])
+        out[i] = lumped_disturbance(ctrl, fake, truth, series['thrusters'][i], series['joint_torques'][i])
     return out
 
 
@@ -300,13 +331,16 @@ def demo_metrics(series: dict, plant, ctrl_params, extra: dict | None = None) ->
     error = series['mu_d'] - series['mu_true']
     norms = control_norm(series['thrusters'] @ B.T, series['joint_torques']) if len(series['t']) else []
     est = ctrl_params.has_estimator and 'tau_dis_hat' in series
-    tau_dis = None
-    if est:
+    tau_dis, reference = None, None
+    if est and 'thrust_true' in series:
+        tau_dis, reference = true_lumped_disturbance(series, plant, ctrl_params), 'noise-free (true state)'
+    elif est:  # no applied thrust on the wire: mu_ddot from the recorded truth by central differences
         from .report import lumped_disturbance
         tau_dis = lumped_disturbance(series, plant, ctrl_params)
+        reference = 'ground truth, mu_ddot by central differences (report.lumped_disturbance)'
     m = tracking_metrics(series['t'], error, norms, series.get('tau_dis_hat') if est else None, tau_dis)
     if est:
-        m['disturbance_reference'] = 'ground truth, mu_ddot by central differences (report.lumped_disturbance)'
+        m['disturbance_reference'] = reference
     m.update(extra or {})
     return m
 

@@ -54,13 +54,14 @@ def test_demo_over_ros_matches_the_offline_evaluation(spawn, tmp_path):
     assert metrics['max_error_m'] == pytest.approx(om['max_error_m'], abs=1e-6)
     assert metrics['convergence_time_s'] == pytest.approx(om['convergence_time_s'], abs=1e-9)
     assert metrics['max_control_norm'] == pytest.approx(om['max_control_norm'], rel=1e-4)
-    # The reference of the estimate differs in how mu_ddot is had (central differences of the recorded truth vs
-    # the plant's own): the figure agrees to a few percentage points, not exactly.
-    assert abs(metrics['disturbance_estimate_error'] - om['disturbance_estimate_error']) < 0.03
+    # The estimate against the same reference (the true lumped disturbance, from the applied thrust on
+    # ground_truth/thrusters): the same figure.
+    assert metrics['disturbance_reference'] == om['disturbance_reference']
+    assert metrics['disturbance_estimate_error'] == pytest.approx(om['disturbance_estimate_error'], abs=1e-6)
     assert metrics['real_time_factor'] > 0
     counts = metrics['message_counts']
     for topic in ('/clock', 'odom', 'joint_states', 'end_effector/pose', 'ground_truth/odom',
-                  'ground_truth/joint_states', 'ground_truth/end_effector/pose', 'cmd/thrusters',
+                  'ground_truth/joint_states', 'ground_truth/end_effector/pose', 'ground_truth/thrusters', 'cmd/thrusters',
                   'cmd/joint_torques', 'controller/body_wrench', 'controller/tracking_error',
                   'controller/disturbance_estimate'):
         assert counts[topic] >= n, (topic, counts[topic])
