@@ -61,7 +61,8 @@ def test_demo_over_ros_matches_the_offline_evaluation(spawn, tmp_path):
     assert metrics['real_time_factor'] > 0
     counts = metrics['message_counts']
     for topic in ('/clock', 'odom', 'joint_states', 'end_effector/pose', 'ground_truth/odom',
-                  'ground_truth/joint_states', 'ground_truth/end_effector/pose', 'ground_truth/thrusters', 'cmd/thrusters',
+                  'ground_truth/joint_states', 'ground_truth/end_effector/pose', 'ground_truth/thrusters',
+                  'cmd/thrusters',
                   'cmd/joint_torques', 'controller/body_wrench', 'controller/tracking_error',
                   'controller/disturbance_estimate'):
         assert counts[topic] >= n, (topic, counts[topic])
