@@ -197,6 +197,7 @@ class SimulatorNode(Node):
         self.latency = LatencyMeter()  # state published -> both commands of its stamp received (/diagnostics)
         self.next_marker_t = 0.0
         self.next_truth_t = 0.0
+        self.wall_end = None  # wall time the duration was reached
         self.wall_start = None
         self.sim_start = 0.0
 
@@ -324,8 +325,10 @@ class SimulatorNode(Node):
         d = self.cfg.node.duration
         if d > 0 and self.plant.t >= d - 0.5 * self.plant.dt:
             self.finished = True
+            self.wall_end = time.monotonic()
             self.get_logger().info(f'duration {d:g} s reached after {self.counters["steps"]} control periods '
                                    f'({self._real_time_factor():.1f}x real time)')
+            self._publish_diagnostics()  # the run's final figures, whatever the timer's phase
 
     def _watchdog(self):
         if self.finished:
@@ -340,7 +343,8 @@ class SimulatorNode(Node):
     def _real_time_factor(self) -> float:
         if self.wall_start is None:
             return 0.0
-        wall = time.monotonic() - self.wall_start
+        # up to the end of the run (not the linger before exit)
+        wall = (time.monotonic() if self.wall_end is None else self.wall_end) - self.wall_start
         return (self.plant.t - self.sim_start) / wall if wall > 0 else 0.0
 
     # --- publishing -----------------------------------------------------------------------------------------
