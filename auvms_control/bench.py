@@ -1,14 +1,15 @@
 """`auvms bench`: the speed figures of SPEC §8, measured in one run and printed as a table.
 
     auvms bench [--json FILE] [--only NAME ...] [--duration S] [--lockstep-duration S] [--latency-duration S]
-                [--recorder-seconds S] [--recorder-max-rate N] [--domain-id N]
+                [--recorder-seconds S] [--recorder-max-rate N] [--ground-truth-period S] [--domain-id N]
 
 * core_rtf: plant (1 kHz) + controller (its default rate) in closed loop without ROS, as a real-time factor
   (the desired motion sampled up front, as ``auvms evaluate`` does); with the cost of one plant step and of one
   controller update (µs).
 * ros_lockstep_rtf: simulator, controller, trajectory and recorder as processes (the launcher), lockstep at
   100 Hz control; sim time / wall time from the first advance to the end (start-up excluded), as the simulator
-  reports it on /diagnostics.
+  reports it on /diagnostics. With ``lockstep_cpu_us_per_period``: the CPU time each node process used per
+  control period (Linux /proc), which bounds the factor on a machine with few cores.
 * pingpong_rtt_us: median rclpy round trip between two processes (std_msgs/Header, raw echo, the nodes'
   executor): the floor one lockstep period cannot beat (a period is one state -> command round trip), and
   ``lockstep_period_over_rtt``, the wall time per lockstep period divided by it.
@@ -20,7 +21,9 @@
   publisher ran out first.
 
 Everything runs on its own ROS domain (ROS_DOMAIN_ID if set, else one that no test run holds), DDS on localhost.
-Figures on a shared 2-core machine are noisy: compare ratios within one run. Nothing here asserts a speed.
+The shipped scenario's parameters throughout (``--ground-truth-period`` changes the simulator's in both ROS runs).
+Figures on a shared 2-core machine are noisy (the load average at the start is printed): compare ratios within
+one run. Nothing here asserts a speed.
 """
 from __future__ import annotations
 
@@ -37,6 +40,7 @@ import time
 
 import numpy as np
 
+from auvms_sim.nodeutil import make_executor
 from auvms_sim.params import load_yaml, plant_params
 from auvms_sim.plant import Plant
 
@@ -113,16 +117,14 @@ def pick_domain_id() -> int:
     raise RuntimeError('every ROS domain id 1..101 is locked by a test run')
 
 
-def _executor(context):
-    """The nodes' executor (nodeutil.make_executor), in ``context``."""
-    from rclpy.executors import SingleThreadedExecutor
-    if os.environ.get('AUVMS_EXECUTOR', 'events') != 'single':
-        try:
-            from rclpy.experimental import EventsExecutor
-            return EventsExecutor(context=context)
-        except ImportError:
-            pass
-    return SingleThreadedExecutor(context=context)
+def cpu_seconds(pid: int) -> float | None:
+    """User + system CPU seconds of process ``pid`` so far (Linux /proc; None elsewhere or when it is gone)."""
+    try:
+        with open(f'/proc/{pid}/stat', encoding='ascii') as fh:
+            fields = fh.read().rsplit(')', 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+    except (OSError, ValueError, IndexError):
+        return None
 
 
 class RosSide:
@@ -135,7 +137,7 @@ class RosSide:
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO)
         self.node = rclpy.create_node('auvms_bench', context=self.context, start_parameter_services=False)
-        self.executor = _executor(self.context)
+        self.executor = make_executor(self.context)
         self.executor.add_node(self.node)
         self.status = {}  # status name -> (wall receive time, {key: value}) of the latest /diagnostics
 
@@ -179,7 +181,7 @@ def _echo_main():
     qos = QoSProfile(depth=PINGPONG_QOS_DEPTH, reliability=ReliabilityPolicy.RELIABLE)
     pub = node.create_publisher(Header, 'pong', qos)
     node.create_subscription(Header, 'ping', pub.publish, qos, raw=True)
-    ex = _executor(node.context)
+    ex = make_executor(node.context)
     ex.add_node(node)
     try:
         while rclpy.ok():
@@ -228,13 +230,15 @@ def bench_pingpong(ros: RosSide, env: dict, n: int = 1000) -> dict:
 # --- ROS loop runs ---------------------------------------------------------------------------------------------------
 
 def _run_nodes(ros: RosSide, env: dict, log_dir: str, mode: str, duration: float, rate: float | None,
-               timeout: float) -> dict:
+               timeout: float, simulator: dict | None = None) -> dict:
     """Simulator, controller, trajectory and recorder via the launcher until the simulator ends; the simulator's
-    last /diagnostics status (real_time_factor, steps, latency_*) and the recorder's."""
+    last /diagnostics status (real_time_factor, steps, latency_*), the recorder's, and the CPU µs each node
+    process used per control period (between the first and the last simulator status of the run: start-up is
+    not counted). ``simulator``: more simulator parameters."""
     from . import launch
     os.makedirs(log_dir, exist_ok=True)
     overrides = {
-        'simulator': {'duration': float(duration), 'mode': mode, 'diagnostics_period': 0.25},
+        'simulator': {'duration': float(duration), 'mode': mode, 'diagnostics_period': 0.25, **(simulator or {})},
         'controller': {'wait_for_trajectory': mode == 'lockstep'},
         'recorder': {'output': os.path.join(log_dir, 'bench.mcap'), 'diagnostics_period': 0.25},
     }
@@ -243,11 +247,28 @@ def _run_nodes(ros: RosSide, env: dict, log_dir: str, mode: str, duration: float
     ros.status.clear()
     launcher = launch.Launcher(None, NAMESPACE, nodes, overrides, common, log_dir=log_dir, env=env)
     launcher.start()
-    result = launcher.supervise(timeout=timeout, tick=lambda: ros.spin(0.05), interval=0.0)
+    marks = []  # (steps, {node: cpu s}) at each new simulator status
+
+    def tick():
+        ros.spin(0.05)
+        st = ros.status.get(SIMULATOR_STATUS)
+        if st is not None and (not marks or marks[-1][2] != st[0]):
+            steps = int(_float(st[1], 'steps') or 0)
+            if steps > 0:
+                marks.append((steps, {n: cpu_seconds(c.proc.pid) for n, c in launcher.children.items()}, st[0]))
+        return None
+
+    result = launcher.supervise(timeout=timeout, tick=tick, interval=0.0)
     ros.spin(0.3)
     sim = ros.status.get(SIMULATOR_STATUS, (None, {}))[1]
     rec = ros.status.get(RECORDER_STATUS, (None, {}))[1]
-    return {'ok': result.code == 0, 'reason': result.describe(), 'simulator': sim, 'recorder': rec}
+    cpu = None
+    if len(marks) >= 2 and marks[-1][0] > marks[0][0]:
+        (n0, c0, _), (n1, c1, _) = marks[0], marks[-1]
+        if all(c0[k] is not None and c1[k] is not None for k in c0):
+            cpu = {k: round((c1[k] - c0[k]) / (n1 - n0) * 1e6, 1) for k in c0}
+            cpu['total'] = round(sum(cpu.values()), 1)
+    return {'ok': result.code == 0, 'reason': result.describe(), 'simulator': sim, 'recorder': rec, 'cpu': cpu}
 
 
 def _float(d: dict, key: str):
@@ -259,16 +280,17 @@ def _float(d: dict, key: str):
 
 
 def bench_lockstep(ros: RosSide, env: dict, log_dir: str, duration: float = 30.0,
-                   rate: float = LOCKSTEP_RATE) -> dict:
+                   rate: float = LOCKSTEP_RATE, simulator: dict | None = None) -> dict:
     r = _run_nodes(ros, env, os.path.join(log_dir, 'lockstep'), 'lockstep', duration, rate,
-                   timeout=120.0 + 2.0 * duration)
+                   timeout=120.0 + 2.0 * duration, simulator=simulator)
     sim = r['simulator']
     rtf = _float(sim, 'real_time_factor')
     out = {'ros_lockstep_rtf': rtf, 'lockstep_rate_hz': rate,
            'lockstep_period_us': 1e6 / (rate * rtf) if rtf else None,
            'lockstep_sim_s': _float(sim, 'sim_time'),
            'lockstep_round_trip_median_us': _float(sim, 'latency_median_us'),
-           'lockstep_round_trip_p99_us': _float(sim, 'latency_p99_us')}
+           'lockstep_round_trip_p99_us': _float(sim, 'latency_p99_us'),
+           'lockstep_cpu_us_per_period': r['cpu']}
     steps = _float(sim, 'steps')
     odom = _float(r['recorder'], f'{NAMESPACE}/odom')
     if steps is not None and odom is not None:
@@ -278,14 +300,15 @@ def bench_lockstep(ros: RosSide, env: dict, log_dir: str, duration: float = 30.0
     return out
 
 
-def bench_latency(ros: RosSide, env: dict, log_dir: str, duration: float = 8.0) -> dict:
+def bench_latency(ros: RosSide, env: dict, log_dir: str, duration: float = 8.0,
+                  simulator: dict | None = None) -> dict:
     r = _run_nodes(ros, env, os.path.join(log_dir, 'free_run'), 'free_run', duration, None,
-                   timeout=120.0 + 2.0 * duration)
+                   timeout=120.0 + 2.0 * duration, simulator=simulator)
     sim = r['simulator']
     lat = {'median': _float(sim, 'latency_median_us'), 'p99': _float(sim, 'latency_p99_us'),
            'max': _float(sim, 'latency_max_us'), 'samples': int(_float(sim, 'latency_samples') or 0)}
     out = {'latency_us': lat, 'latency_rate_hz': controller_params().rate,
-           'free_run_rtf': _float(sim, 'real_time_factor')}
+           'free_run_rtf': _float(sim, 'real_time_factor'), 'free_run_cpu_us_per_period': r['cpu']}
     if not r['ok'] or lat['median'] is None:
         out['latency_error'] = r['reason'] if not r['ok'] else 'no latency on the simulator diagnostics'
     return out
@@ -376,9 +399,8 @@ def bench_recorder(ros: RosSide, env: dict, log_dir: str, seconds: float = 2.0,
         if not ready.get('ready'):
             return {'recorder_msgs_per_s': None, 'recorder_error': 'the recorder never subscribed to the load'}
         before = settled(0, timeout=5.0) or 0
-        for rate in RECORDER_RATES:
-            if rate > max_rate:
-                break
+        rates = [r for r in RECORDER_RATES if r <= max_rate] or [RECORDER_RATES[0]]
+        for rate in rates:
             pub.popen.stdin.write(f'{rate} {seconds}\n'.encode())
             pub.popen.stdin.flush()
             done = json.loads(pub.popen.stdout.readline())
@@ -396,7 +418,7 @@ def bench_recorder(ros: RosSide, env: dict, log_dir: str, seconds: float = 2.0,
                 limit = 'publisher'  # it could not publish faster: the recorder kept up with all it got
                 break
         else:
-            limit = 'not reached (highest rate tried)'
+            limit = f'none up to {rates[-1]} msgs/s (the highest rate tried)'
     except (ValueError, OSError) as exc:
         error = f'publisher process: {exc}'
     finally:
@@ -426,6 +448,9 @@ def add_arguments(parser) -> None:
     parser.add_argument('--recorder-seconds', type=float, default=2.0, help='s of load at each rate')
     parser.add_argument('--recorder-max-rate', type=float, default=RECORDER_RATES[-1],
                         help='highest load rate tried, msgs/s')
+    parser.add_argument('--ground-truth-period', type=float, default=None, metavar='S',
+                        help="the simulator's ground_truth_period in both ROS runs (default: its own, 0 = every "
+                             'state)')
     parser.add_argument('--domain-id', type=int, default=None, help='ROS domain of every process (default: '
                                                                     'ROS_DOMAIN_ID, else a free one)')
     parser.add_argument('--keep-logs', metavar='DIR', default=None, help='keep the nodes\' logs and bags in DIR')
@@ -433,7 +458,10 @@ def add_arguments(parser) -> None:
 
 def run(args) -> int:
     wanted = set(args.only or FIGURES)
-    res: dict = {}
+    res: dict = {'cpus': os.cpu_count(), 'load_average_1min': round(os.getloadavg()[0], 2)}
+    sim_params = {} if args.ground_truth_period is None else {'ground_truth_period': float(args.ground_truth_period)}
+    if sim_params:
+        res['ground_truth_period'] = sim_params['ground_truth_period']
     if 'core_rtf' in wanted:
         print('bench: core closed loop ...', file=sys.stderr)
         res.update(bench_core(args.duration))
@@ -452,12 +480,12 @@ def run(args) -> int:
             if 'ros_lockstep_rtf' in wanted:
                 print(f'bench: ROS lockstep at {LOCKSTEP_RATE:g} Hz, {args.lockstep_duration:g} s sim ...',
                       file=sys.stderr)
-                res.update(bench_lockstep(ros, env, log_dir, args.lockstep_duration))
+                res.update(bench_lockstep(ros, env, log_dir, args.lockstep_duration, simulator=sim_params))
                 if res.get('lockstep_period_us') and res.get('pingpong_rtt_us'):
                     res['lockstep_period_over_rtt'] = res['lockstep_period_us'] / res['pingpong_rtt_us']
             if 'latency_us' in wanted:
                 print(f'bench: free-run latency, {args.latency_duration:g} s ...', file=sys.stderr)
-                res.update(bench_latency(ros, env, log_dir, args.latency_duration))
+                res.update(bench_latency(ros, env, log_dir, args.latency_duration, simulator=sim_params))
             if 'recorder_msgs_per_s' in wanted:
                 print('bench: recorder throughput ...', file=sys.stderr)
                 res.update(bench_recorder(ros, env, log_dir, args.recorder_seconds, args.recorder_max_rate))
@@ -506,9 +534,13 @@ def format_table(res: dict) -> str:
         row('  lockstep_period_us', res.get('lockstep_period_us'), 'µs wall per control period', digits=0)
         row('  lockstep_round_trip_median_us', res.get('lockstep_round_trip_median_us'),
             'µs state -> commands at the simulator', digits=0)
+        cpu = res.get('lockstep_cpu_us_per_period')
+        if cpu:
+            row('  lockstep_cpu_us_per_period', cpu['total'], 'µs CPU per period: ' + ', '.join(
+                f'{k} {v:.0f}' for k, v in cpu.items() if k != 'total'), digits=0)
         if 'lockstep_recorded_odom_fraction' in res:
-            row('  lockstep_recorded_odom_fraction', res['lockstep_recorded_odom_fraction'], 'of the states',
-                digits=3)
+            row('  lockstep_recorded_odom_fraction', res['lockstep_recorded_odom_fraction'],
+                'of the states in the bag (its start-up included)', digits=3)
     if 'pingpong_rtt_us' in res:
         row('pingpong_rtt_us', res['pingpong_rtt_us'], 'µs median rclpy round trip (the floor)', digits=0)
         row('  pingpong_p99_us', res.get('pingpong_p99_us'), 'µs', digits=0)
@@ -520,9 +552,16 @@ def format_table(res: dict) -> str:
         row('latency_us median', lat.get('median'), f'µs free run ({rate:g} Hz, {lat.get("samples")} periods)',
             digits=0)
         row('latency_us p99', lat.get('p99'), 'µs', key='latency_p99_us', digits=0)
+        cpu = res.get('free_run_cpu_us_per_period')
+        if cpu:
+            row('  free_run_cpu_us_per_period', cpu['total'], 'µs CPU per period: ' + ', '.join(
+                f'{k} {v:.0f}' for k, v in cpu.items() if k != 'total'), digits=0)
     if 'recorder_msgs_per_s' in res:
         row('recorder_msgs_per_s', res['recorder_msgs_per_s'], f'Odometry msgs/s without loss '
             f'(limit: {res.get("recorder_limit")})', digits=0)
+    if 'load_average_1min' in res:
+        row('machine', f'{res["cpus"]} cpus', f'load average {res["load_average_1min"]:g} at the start (shared: '
+            'figures are noisy)')
     w = [max(len(r[i]) for r in rows) for i in range(5)] if rows else [0] * 5
     head = ('figure', 'value', 'unit', 'target', '')
     w = [max(w[i], len(head[i])) for i in range(5)]
