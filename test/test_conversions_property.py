@@ -24,7 +24,8 @@ SPECIAL = [math.nan, math.inf, -math.inf, 0.0, -0.0, 1e308, -1e308, 5e-324, 1e4,
 # Ordinary values most of the time (so that whole messages get through and their outputs are checked), special
 # and arbitrary ones often.
 ordinary = st.floats(-3.0, 3.0)
-values = st.one_of(ordinary, ordinary, ordinary, st.sampled_from(SPECIAL), st.floats(allow_nan=True, allow_infinity=True))
+values = st.one_of(ordinary, ordinary, ordinary, st.sampled_from(SPECIAL),
+                   st.floats(allow_nan=True, allow_infinity=True))
 NAMES = list(cv.JOINT_NAMES) + list(cv.THRUSTER_NAMES) + ['elbow', 'thruster_5', '', 'JOINT1']
 sec = st.one_of(st.integers(0, 10**6), st.integers(-2**31, 2**31 - 1))  # anything the type holds, often a time
 nanosec = st.one_of(st.integers(0, 10**9 - 1), st.integers(0, 2**32 - 1))

@@ -92,7 +92,8 @@ def test_simulator_zeroes_actuators_when_commands_stop_and_resumes(spawn):
         assert d['level'] == 1 and d['message'] == 'commands timed out' and start['refused_commands'] == '0'
         err = sim.output()[1]
         for topic in ('cmd/thrusters', 'cmd/joint_torques'):  # said once per stop, not every period
-            assert count_lines(err, f'{topic}: no command for {timeout:g} s (sim time): actuators commanded to zero') == 2
+            said = f'{topic}: no command for {timeout:g} s (sim time): actuators commanded to zero'
+            assert count_lines(err, said) == 2
             assert count_lines(err, f'{topic}: commands again') == 1
 
         # Commands again: they act again.
@@ -295,6 +296,7 @@ def test_controller_killed_and_restarted_mid_run_recovers(spawn, tmp_path):
     must = {s for log, s in gt if b_stamps[0] <= s and log <= kill_b_ns - int((chunk_age + 0.5) * SEC)}
     assert must and must <= set(b_stamps), len(must - set(b_stamps))
     lost = [s for log, s in gt if s > b_stamps[-1] and log <= kill_b_ns]
-    print(f'recorder B (SIGKILL): {len(b_stamps)} states read back, the last {len(lost)} ({len(lost) * PERIOD / SEC:.2f} s) '
+    print(f'recorder B (SIGKILL): {len(b_stamps)} states read back, the last {len(lost)} '
+          f'({len(lost) * PERIOD / SEC:.2f} s) '
           f'before the kill lost')
     assert len(lost) * PERIOD <= (chunk_age + 0.5) * SEC

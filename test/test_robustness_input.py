@@ -84,7 +84,8 @@ def test_simulator_refuses_or_clamps_bad_commands(spawn):
             (['thruster_1', 'thruster_1', 'thruster_3', 'thruster_4'], [1.0] * 4),  # repeated name
             ([], []),                                                 # empty
         ]
-        bad_jt = [(JT, [NAN, 0.0]), (JT, [INF, 0.0]), (JT, [0.1]), (['joint1'], [0.1]), (['joint1', 'elbow'], [0.1, 0.2]),
+        bad_jt = [(JT, [NAN, 0.0]), (JT, [INF, 0.0]), (JT, [0.1]), (['joint1'], [0.1]),
+                  (['joint1', 'elbow'], [0.1, 0.2]),
                   (['joint2', 'joint2'], [0.1, 0.2])]
         for names, effort in bad_thr:
             send('thr', names, effort)
