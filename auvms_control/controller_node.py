@@ -41,7 +41,7 @@ from auvms_sim.nodeutil import TypedParameters, defaults_of, field_docs, run_nod
 from auvms_sim.params import PLANT_SECTIONS, PlantParams, _b, _f, _i, from_dict
 
 from .controller import ControllerParams, TaskSpaceController
-from .trajectory import sampler_from_msg
+from .trajectory import from_points, trajectory_from_cdr
 
 NODE_NAME = 'controller'
 
@@ -191,7 +191,9 @@ class ControllerNode(Node):
         latest = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
         self.create_subscription(Odometry, 'odom', self._on_odom, latest)
         self.create_subscription(JointState, 'joint_states', self._on_joint_states, latest)
-        self.create_subscription(MultiDOFJointTrajectory, 'trajectory', self._on_trajectory, traj_qos)
+        # Raw: rclpy would build ~10 Python objects per point (~2 ms a message, a stall of the loop); the few
+        # numbers needed are read from the bytes (trajectory.trajectory_from_cdr).
+        self.create_subscription(MultiDOFJointTrajectory, 'trajectory', self._on_trajectory, traj_qos, raw=True)
 
         self.counters = {'states': 0, 'answers': 0, 'repeated_answers': 0, 'refused_odom': 0,
                          'refused_joint_states': 0, 'stale_states': 0, 'future_states': 0, 'trajectories': 0,
@@ -276,11 +278,12 @@ class ControllerNode(Node):
             self.arm = arm
             self._try_pair()
 
-    def _on_trajectory(self, msg):
+    def _on_trajectory(self, data):
         try:
-            if msg.header.frame_id not in (cv.WORLD, ''):
-                raise ValueError(f'frame {msg.header.frame_id!r}, expected {cv.WORLD!r}')
-            sampler = sampler_from_msg(msg)
+            frame_id, points = trajectory_from_cdr(data)
+            if frame_id not in (cv.WORLD, ''):
+                raise ValueError(f'frame {frame_id!r}, expected {cv.WORLD!r}')
+            sampler = from_points(*points)
             now = self._clock_ns()
             check_trajectory(sampler, None if now is None else cv.ns_to_time(now), self.cfg.node.stamp_tolerance)
         except ValueError as exc:

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import bisect
 import math
+import struct
 from dataclasses import dataclass
 
 import numpy as np
@@ -457,3 +458,87 @@ def points_from_msg(msg):
 def sampler_from_msg(msg) -> PointSampler:
     """from_points of a MultiDOFJointTrajectory message; ValueError if it is malformed."""
     return from_points(*points_from_msg(msg))
+
+
+# --- the serialized message (raw subscriptions) ------------------------------------------------------------------
+# rclpy builds ~10 Python objects per point when it deserializes a MultiDOFJointTrajectory (about 2 ms for the
+# default 41-point horizon: a stall of the controller's loop at every message), so the controller subscribes raw
+# and reads the few numbers it needs straight from the CDR bytes: little-endian XCDR1, as rmw_fastrtps writes
+# it, a 4-byte encapsulation header, then every primitive aligned to its size counted from the end of it.
+
+_U32, _TIME = struct.Struct('<I').unpack_from, struct.Struct('<iI').unpack_from
+_XY = struct.Struct('<2d').unpack_from  # the first two doubles of a Vector3 (translation, linear)
+_TRANSFORM, _TWIST = 56, 48             # bytes: 7 and 6 doubles, so records follow each other unpadded
+
+
+def _string(buf, pos):
+    """(text, position after it) of the CDR string at ``pos`` (length including the NUL, then the bytes)."""
+    pos += -(pos - 4) % 4
+    (n,) = _U32(buf, pos)
+    pos += 4
+    if pos + n > len(buf):
+        raise ValueError('string runs past the end of the message')
+    raw = bytes(buf[pos:pos + n])
+    return (raw[:-1] if raw.endswith(b'\x00') else raw).decode('utf-8'), pos + n
+
+
+def _record(buf, pos, size, want):
+    """(x, y of record ``want`` or None, position after) of a sequence of ``size``-byte records of doubles."""
+    (n,) = _U32(buf, pos)
+    pos += 4
+    if n == 0:
+        return None, pos
+    pos += -(pos - 4) % 8  # doubles: aligned to 8 (only when there is one)
+    return (_XY(buf, pos + size * want) if want < n else None), pos + size * n
+
+
+def trajectory_from_cdr(data):
+    """(header.frame_id, points_from_msg's (times, pos, vel, acc)) of a serialized MultiDOFJointTrajectory (the
+    bytes a raw subscription delivers): the same numbers without building the message. ValueError if it is
+    malformed or truncated."""
+    buf = memoryview(data)
+    if len(buf) < 4 or bytes(buf[:2]) != b'\x00\x01':
+        raise ValueError('not a little-endian CDR message')
+    try:
+        sec, nanosec = _TIME(buf, 4)
+        frame_id, pos = _string(buf, 12)
+        (count,) = _U32(buf, pos + -(pos - 4) % 4)
+        pos += -(pos - 4) % 4 + 4
+        names = []
+        for _ in range(min(count, len(buf))):
+            name, pos = _string(buf, pos)
+            names.append(name)
+        if JOINT_NAME not in names:
+            raise ValueError(f'joint_names {names} has no {JOINT_NAME!r}')
+        j = names.index(JOINT_NAME)
+        stamp_ns = sec * 1_000_000_000 + nanosec
+        pos += -(pos - 4) % 4
+        (n,) = _U32(buf, pos)
+        pos += 4
+        if 20 * n > len(buf) - pos:  # a point is at least three counts and a Duration
+            raise ValueError(f'{n} points do not fit in the message')
+        times, rows = [], []
+        for i in range(n):
+            tr, pos = _record(buf, pos, _TRANSFORM, j)
+            v, pos = _record(buf, pos, _TWIST, j)
+            a, pos = _record(buf, pos, _TWIST, j)
+            d_sec, d_nanosec = _TIME(buf, pos)
+            pos += 8
+            if tr is None or v is None or a is None:
+                raise ValueError(f'point {i} lacks transforms, velocities or accelerations for {JOINT_NAME}')
+            times.append((stamp_ns + d_sec * 1_000_000_000 + d_nanosec) * 1e-9)
+            rows.append(tr + v + a)
+    except (struct.error, UnicodeDecodeError) as exc:
+        raise ValueError(f'malformed trajectory message: {exc}') from None
+    pts = np.array(rows, dtype=float).reshape(n, 3, 2)
+    return frame_id, (np.array(times, dtype=float), pts[:, 0].copy(), pts[:, 1].copy(), pts[:, 2].copy())
+
+
+def points_from_cdr(data):
+    """points_from_msg of a serialized MultiDOFJointTrajectory (see trajectory_from_cdr)."""
+    return trajectory_from_cdr(data)[1]
+
+
+def sampler_from_cdr(data) -> PointSampler:
+    """from_points of a serialized MultiDOFJointTrajectory; ValueError if it is malformed."""
+    return from_points(*points_from_cdr(data))

@@ -272,6 +272,96 @@ def test_from_points_refuses_bad_points():
         from_points([], np.zeros((0, 2)), np.zeros((0, 2)), np.zeros((0, 2)))
 
 
+# --- the serialized message (the controller's raw subscription) ----------------------------------------------
+
+def _trajectory_msg(frame_id, names, points, stamp=(12, 345)):
+    """A MultiDOFJointTrajectory; points: [(t ns, [transform xyz], [velocity], [acceleration])] with one
+    list entry per joint present (fewer than the joints for incomplete points)."""
+    from builtin_interfaces.msg import Duration
+    from geometry_msgs.msg import Transform, Twist
+    from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
+    msg = MultiDOFJointTrajectory()
+    msg.header.frame_id = frame_id
+    msg.header.stamp.sec, msg.header.stamp.nanosec = stamp
+    msg.joint_names = names
+    for t_ns, trs, vels, accs in points:
+        pt = MultiDOFJointTrajectoryPoint()
+        pt.time_from_start = Duration(sec=t_ns // NS, nanosec=t_ns % NS)
+        for xyz in trs:
+            tr = Transform()
+            tr.translation.x, tr.translation.y, tr.translation.z = xyz
+            tr.rotation.w = 1.0
+            pt.transforms.append(tr)
+        for seq, rows in ((pt.velocities, vels), (pt.accelerations, accs)):
+            for xyz in rows:
+                tw = Twist()
+                tw.linear.x, tw.linear.y, tw.linear.z = xyz
+                tw.angular.z = -xyz[0]
+                seq.append(tw)
+        msg.points.append(pt)
+    return msg
+
+
+def _parse_both(msg):
+    """(points_from_msg, points_from_cdr of its serialization): each the arrays or the ValueError's type."""
+    from rclpy.serialization import serialize_message
+    from auvms_control.trajectory import points_from_cdr, points_from_msg
+    out = []
+    for parse, arg in ((points_from_msg, msg), (points_from_cdr, serialize_message(msg))):
+        try:
+            out.append(parse(arg))
+        except ValueError:
+            out.append(ValueError)
+    return out
+
+
+def test_points_from_cdr_reads_what_rclpy_deserializes():
+    from hypothesis import given, settings, strategies as st
+    finite = st.floats(-1e6, 1e6, allow_nan=False)
+    xyz = st.tuples(finite, finite, finite)
+    name = st.text(st.characters(codec='utf-8', exclude_characters='\x00'), max_size=9)
+
+    @settings(max_examples=150, deadline=None)
+    @given(frame_id=name, others=st.lists(name.filter(lambda s: s != 'end_effector'), max_size=3),
+           at=st.integers(0, 3), stamp=st.tuples(st.integers(0, 2**31 - 1), st.integers(0, NS - 1)),
+           points=st.lists(st.tuples(st.integers(0, 10 * NS), st.lists(xyz, max_size=4), st.lists(xyz, max_size=4),
+                                     st.lists(xyz, max_size=4)), max_size=5))
+    def check(frame_id, others, at, stamp, points):
+        names = others[:at] + ['end_effector'] + others[at:]
+        want, got = _parse_both(_trajectory_msg(frame_id, names, points, stamp))
+        if want is ValueError:  # a point without the end effector's entries: refused by both
+            assert got is ValueError
+        else:
+            assert got is not ValueError
+            for a, b in zip(want, got):
+                assert np.array_equal(a, b)
+
+    check()
+    # no end_effector joint: refused by both
+    assert _parse_both(_trajectory_msg('world', ['arm'], [(0, [(1, 2, 3)], [(0, 0, 0)], [(0, 0, 0)])])) == \
+        [ValueError, ValueError]
+
+
+def test_points_from_cdr_refuses_truncated_or_foreign_bytes():
+    from rclpy.serialization import serialize_message
+    from auvms_control.trajectory import sampler_from_cdr
+    pts = [(k * 50_000_000, [(0.1 * k, 0.2, 0.0)], [(1.0, 0.0, 0.0)], [(0.0, 0.5, 0.0)]) for k in range(4)]
+    data = serialize_message(_trajectory_msg('world', ['end_effector'], pts))
+    assert sampler_from_cdr(data).pos[3].tolist() == pytest.approx([0.3, 0.2])
+    for n in range(len(data)):  # every truncation is a ValueError, never another exception
+        with pytest.raises(ValueError):
+            sampler_from_cdr(data[:n])
+    with pytest.raises(ValueError, match='little-endian'):
+        sampler_from_cdr(b'\x00\x00' + data[2:])  # big-endian CDR: not what rmw_fastrtps sends
+    # the point count: after the encapsulation (4), stamp (8), 'world' (4 + 6, padded to 24), the names count (4)
+    # and 'end_effector' (4 + 13, padded to 48)
+    huge = bytearray(data)
+    assert huge[48:52] == (4).to_bytes(4, 'little')
+    huge[48:52] = (2**31).to_bytes(4, 'little')
+    with pytest.raises(ValueError, match='do not fit'):
+        sampler_from_cdr(bytes(huge))
+
+
 # --- parameters ---------------------------------------------------------------------------------------------
 
 def test_shipped_config_loads():
