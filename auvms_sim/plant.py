@@ -79,6 +79,10 @@ class Plant:
             self._mot_decay = np.array(self.motors.decay, float)
             self._work = np.zeros(1)
         self.reset()
+        if self.backend == 'fast':
+            # Load the compiled kernel now (numba's cache: 0.2-0.6 s once per process), not inside the first
+            # step, where a simulator would stall its first control period.
+            self._steps_fast(self._zero4, self._zero2, 0, warm_up=True)
 
     # --- public API -------------------------------------------------------------------------------------------
     @property
@@ -196,10 +200,10 @@ class Plant:
         z = self.sensors.update(truth_vector(q, qd, self._z))
         self.measurement = measurement_from_vector(t, z)
 
-    def _steps_fast(self, f_cmd: np.ndarray, j_cmd: np.ndarray, n: int) -> None:
+    def _steps_fast(self, f_cmd: np.ndarray, j_cmd: np.ndarray, n: int, warm_up: bool = False) -> None:
         """``n`` steps in the compiled kernel: the same operations as ``_step`` (see fastdyn.plant_steps), with
-        the commands not yet saturated."""
-        if n == 0:
+        the commands not yet saturated. ``warm_up``: call the kernel even for 0 steps (it changes nothing)."""
+        if n == 0 and not warm_up:
             return
         s = self.state
         y = np.concatenate([s.q, s.qd])
