@@ -51,6 +51,9 @@ class ControllerNodeParams:
     """The controller node's own parameters (top-level ROS names)."""
     wait_for_trajectory: bool = _b(True, 'answer no state that the trajectory does not cover (lockstep); '
                                          'false: zero commands / hold the last point')
+    # Keep it above the simulator's lockstep_timeout (0.2 s): a live lockstep simulator re-sends its state that
+    # often while it waits, so only a simulator that is gone triggers the zero output (stamped like the last
+    # answer: a second answer for one stamp, which the simulator takes after the first, in order).
     state_timeout: float = _f(0.5, 'pos', 'wall s without a state after which zero commands are published once')
     stamp_tolerance: float = _f(1.0, 'pos', 'sim s a state or trajectory stamp may lead the clock (else refused)')
     diagnostics_period: float = _f(1.0, 'pos', 'wall s between /diagnostics messages')
