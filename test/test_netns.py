@@ -34,9 +34,9 @@ Measured on this machine (max error over the window, range over the runs made wh
 
 So tracking stays within 1 cm up to 5 % loss with the default DDS settings (at times 10 or 20 %; 20 % with
 fast_repair, at times 30 %) and up to 25 ms of one-way delay (the loop latency rises to 51 ms); 50 ms one way (a
-101 ms loop) is the edge of stability (it oscillates in some runs), 100 ms (201 ms) oscillates. Beyond these it degrades (the
-error grows to decimetres or a metre: late commands are refused as stale and the actuators zeroed after the
-timeout, or the loop oscillates) but nothing crashes and the state stays finite.
+101 ms loop) is the edge of stability (it oscillates in some runs), 100 ms (201 ms) oscillates. Beyond these it
+degrades (the error grows to decimetres or a metre: late commands are refused as stale and the actuators zeroed
+after the timeout, or the loop oscillates) but nothing crashes and the state stays finite.
 
 Asserted (with margin for the randomness of the loss): the drop ratio is the one set (within 2 %); 1 cm at 0 %,
 up to 10 % loss with fast_repair, and up to DELAY_KEPT_MS of one-way delay; the latency grows by the round trip;
