@@ -198,6 +198,7 @@ class SimulatorNode(Node):
         self.next_marker_t = 0.0
         self.next_truth_t = 0.0
         self.wall_end = None  # wall time the duration was reached
+        self._observers_due = False  # the current state's observer topics are still to be published
         self.wall_start = None
         self.sim_start = 0.0
 
@@ -224,6 +225,7 @@ class SimulatorNode(Node):
 
     def _configure_timers(self):
         node = self.cfg.node
+        self._publish_observers()  # a mode change leaves no state without them
         for attr in ('_timer_free', '_timer_watchdog'):
             timer = getattr(self, attr)
             if timer is not None:
@@ -296,6 +298,7 @@ class SimulatorNode(Node):
     def _free_run_tick(self):
         if self.finished:
             return
+        self._publish_observers()  # of the state about to be left (see _publish_state)
         cmds = []
         for key, n, topic in (('thrusters', 4, 'cmd/thrusters'), ('joint_torques', 2, 'cmd/joint_torques')):
             c = self.cmd[key]
@@ -326,6 +329,7 @@ class SimulatorNode(Node):
         if d > 0 and self.plant.t >= d - 0.5 * self.plant.dt:
             self.finished = True
             self.wall_end = time.monotonic()
+            self._publish_observers()
             self.get_logger().info(f'duration {d:g} s reached after {self.counters["steps"]} control periods '
                                    f'({self._real_time_factor():.1f}x real time)')
             self._publish_diagnostics()  # the run's final figures, whatever the timer's phase
@@ -349,8 +353,10 @@ class SimulatorNode(Node):
 
     # --- publishing -----------------------------------------------------------------------------------------
     def _publish_state(self):
-        """The measured state first (what the controller waits for: it computes while the rest goes out), then
-        /clock, ground truth and markers."""
+        """The measured state first (what the controller waits for), then /clock, then the observers' topics
+        (end-effector pose, ground truth, markers): at once in lockstep (the controller computes meanwhile), in
+        free run at the next tick before the advance, so that this state's commands reach an idle simulator
+        (their latency is then the controller's and the transport's, not the cost of these messages)."""
         m, s = self.measurement, self.plant.state
         t = s.t
         self.latency.sent(self.stamp)
@@ -358,6 +364,17 @@ class SimulatorNode(Node):
         self.pub_js.publish(cv.arm_state_msg(t, m.q, m.qd, s.joint_torque))
         self.last_publish_wall = time.monotonic()
         self.pub_clock.publish(cv.clock_msg(t))
+        self._observers_due = True
+        if self.cfg.node.mode != 'free_run':
+            self._publish_observers()
+
+    def _publish_observers(self):
+        """End-effector pose, ground truth and markers of the current state, once."""
+        if not self._observers_due:
+            return
+        self._observers_due = False
+        m, s = self.measurement, self.plant.state
+        t = s.t
         if self.pub_ee.get_subscription_count():
             self.pub_ee.publish(cv.end_effector_msg(t, m.q, self.model.end_effector(m.q)))
         gp = self.cfg.node.ground_truth_period
