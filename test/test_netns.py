@@ -16,7 +16,7 @@ address other than the namespaces' own (127.0.0.0/8, 198.18.0.0/29): the test as
 
 One run steps through its levels, HOLD s of sim time each, after SETTLE s at no loss and no delay to converge. Per
 level: the measured drop ratio (nftables counters), the share of states whose command reached the simulator's side,
-the loop latency (median, state -> its command, both as received beside the simulator), and the max and RMS
+the loop latency (median, state -> its command, both as received beside the simulator; to a few ms), the max and RMS
 end-effector error (ground truth) over the level's window after a 1 s transition. Three runs:
 
 * loss, default DDS (Fast DDS as shipped): a lost sample of a reliable topic is repaired at the writer's next
@@ -292,7 +292,8 @@ def _wait_log(proc, text, timeout=60.0):
 
 def _loop_latency(reader):
     """{state stamp: ms from the state's arrival at the recorder (beside the simulator) to the arrival of its
-    thruster command}: the round trip over the link plus the controller's time, per answered state."""
+    thruster command}: the round trip over the link plus the controller's time, per answered state. Resolution a few
+    ms: the recorder takes messages that are ready together in its own order (the command can come first)."""
     def first_arrival(topic):
         out = {}
         for m, d in reader.decoded_messages([topic]):
