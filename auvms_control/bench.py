@@ -238,7 +238,10 @@ def _run_nodes(ros: RosSide, env: dict, log_dir: str, mode: str, duration: float
     from . import launch
     os.makedirs(log_dir, exist_ok=True)
     overrides = {
-        'simulator': {'duration': float(duration), 'mode': mode, 'diagnostics_period': 0.25, **(simulator or {})},
+        # Frequent diagnostics for the lockstep run's short wall time; in free run the default (1 s): each costs the
+        # simulator ~0.5 ms, a latency outlier (the figures come with its final status anyway).
+        'simulator': {'duration': float(duration), 'mode': mode, **({'diagnostics_period': 0.25} if mode == 'lockstep'
+                                                                   else {}), **(simulator or {})},
         'controller': {'wait_for_trajectory': mode == 'lockstep'},
         'recorder': {'output': os.path.join(log_dir, 'bench.mcap'), 'diagnostics_period': 0.25},
     }
