@@ -252,7 +252,11 @@ def series_from_bag(path, namespace: str | None = None) -> dict:
             refused[key] += 1
             continue
         if stamp in per[key]:
-            duplicates[key] += 1  # a lockstep re-send, or the controller's repeated answer to it
+            # A lockstep re-send, the controller's repeated answer to it, or its safe-hold output after the state
+            # stopped (stamped with the last answered state): the first message of a stamp is the one the loop
+            # used (the simulator advances on the first valid answer), so it wins.
+            duplicates[key] += 1
+            continue
         per[key][stamp] = value
 
     def paired(a, b):

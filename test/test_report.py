@@ -117,7 +117,12 @@ def _rosbags_read(path):
 
 
 def _by_stamp(msgs):
-    return {m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec: m for m in msgs}
+    """{stamp ns: message}, the first message of a stamp (what the lockstep loop used; a later one of the same
+    stamp is a re-send or the controller's safe hold after the state stopped)."""
+    out = {}
+    for m in msgs:
+        out.setdefault(m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec, m)
+    return out
 
 
 def test_series_are_what_rosbags_reads_and_the_desired_state_is_the_controllers(series, lockstep_bag):
