@@ -180,5 +180,9 @@ def test_trajectory_from_message_is_finite_or_refused(msg, now_offset, times):
     event('accepted')
     assert np.all(np.diff(sampler.times) > 0)
     for t in [sampler.t_start, sampler.t_end, *times]:
-        for part in sampler.sample(t):
+        # (the sampler evaluates its quintic also far outside the points, then holds the end point: that
+        # intermediate may overflow without harm; what it returns must be finite)
+        with np.errstate(over='ignore', invalid='ignore'):
+            parts = sampler.sample(t)
+        for part in parts:
             assert part.shape == (2,) and np.isfinite(part).all(), (t, part)
