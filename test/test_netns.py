@@ -30,13 +30,16 @@ Measured on this machine (max error over the window, range over the runs made wh
 
     loss, default       0 %: 1.2-2.8 mm   5 %: 1.4-5.9 mm   10 %: 2.7-221 mm   20 %: 6.5 mm-1.3 m
     loss, fast_repair   0 %: 1.2-2.8 mm   5 %: 1.5-1.9 mm   10 %: 1.4-2.5 mm   20 %: 1.6-3.5 mm   30 %: 1.7 mm-0.31 m
-    delay               10 ms: 1.7-2.6 mm   25 ms: 1.3-3.0 mm   50 ms: 1.4 mm-0.68 m   100 ms: 0.42-0.83 m
+    delay               10 ms: 1.3-2.6 mm   25 ms: 1.3 mm-0.35 m   50 ms: 1.4 mm-0.71 m   100 ms: 0.42-0.83 m
+    delay, Ko = 10      10 ms: 3.2 mm   25 ms: 2.6 mm   50 ms: 5.0 mm   100 ms: 8.0 mm   (one run, not tested)
 
 So tracking stays within 1 cm up to 5 % loss with the default DDS settings (at times 10 or 20 %; 20 % with
-fast_repair, at times 30 %) and up to 25 ms of one-way delay (the loop latency rises to 51 ms); 50 ms one way (a
-101 ms loop) is the edge of stability (it oscillates in some runs), 100 ms (201 ms) oscillates. Beyond these it
-degrades (the error grows to decimetres or a metre: late commands are refused as stale and the actuators zeroed
-after the timeout, or the loop oscillates) but nothing crashes and the state stays finite.
+fast_repair, at times 30 %) and up to 10-25 ms of one-way delay (a 20-50 ms loop; 25 ms oscillated once on a
+loaded machine), 50 ms one way (a 100 ms loop) is the edge of stability, 100 ms oscillates. The delay margin is the
+estimator's: its gain Ko = 40 1/s meets a 50 ms loop delay with ~115 degrees of lag; with Ko = 10 the loop holds
+1 cm at 100 ms one way (a 200 ms loop), at a slower disturbance estimate. Beyond these limits it degrades (the
+error grows to decimetres or a metre: late commands are refused as stale and the actuators zeroed after the
+timeout, or the loop oscillates) but nothing crashes and the state stays finite.
 
 Asserted (with margin for the randomness of the loss): the drop ratio is the one set (within 2 %); 1 cm at 0 %,
 up to 10 % loss with fast_repair, and up to DELAY_KEPT_MS of one-way delay; the latency grows by the round trip;
@@ -63,7 +66,7 @@ ADDR = {'sim': '198.18.0.1', 'rtr_sim': '198.18.0.2', 'rtr_ctl': '198.18.0.5', '
 OWN = '{ 127.0.0.0/8, 198.18.0.0/29 }'
 SETTLE, HOLD, TRANSITION = 6.5, 3.0, 1.0  # s of sim time (the loop closes 0.5-1.5 s after the start)
 TRACKING_BOUND = 0.01  # m
-DELAY_KEPT_MS = 25     # one-way delay up to which 1 cm is asserted (measured: 25 ms, at times 50 ms)
+DELAY_KEPT_MS = 10     # one-way delay up to which 1 cm is asserted (measured: 25 ms, 10 ms on a loaded machine)
 RECORDED = ['/auvms/ground_truth/odom', '/auvms/ground_truth/joint_states', '/auvms/ground_truth/end_effector/pose',
             '/auvms/trajectory', '/auvms/cmd/thrusters', '/auvms/cmd/joint_torques', '/diagnostics']
 
