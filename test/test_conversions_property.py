@@ -5,7 +5,10 @@ lengths; any stamp the message type allows) go into:
 
 * conversions.odometry_to_vehicle, joint_state_to_arm, parse_command (simulator and controller inputs), then
   state_from_messages on what they accept;
-* trajectory.sampler_from_msg followed by the controller node's check_trajectory (its trajectory input).
+* trajectory.trajectory_from_cdr (the controller node reads its trajectory input raw, as CDR bytes), then
+  from_points and the node's check_trajectory, on serialized random messages, on the same bytes truncated or with
+  bytes changed, and on arbitrary bytes; for a well-formed message it agrees with the message path
+  (points_from_msg).
 
 Each either returns finite values within the documented bounds or raises the documented refusal (MessageError,
 a ValueError, for conversions; ValueError for trajectories). Anything else, or a NaN/Inf getting through, fails.
@@ -164,21 +167,24 @@ def trajectories(draw):
     return m
 
 
-@SETTINGS
-@given(trajectories(), st.one_of(st.none(), st.floats(-5.0, 105.0)), st.lists(st.floats(-1e10, 1e10), max_size=5))
-def test_trajectory_from_message_is_finite_or_refused(msg, now_offset, times):
+def _trajectory_or_refusal(data, now):
+    """What the controller node does with a trajectory's bytes: the sampler, or None for the refusal."""
     from auvms_control.controller_node import check_trajectory
-    from auvms_control.trajectory import sampler_from_msg
-    stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
-    now = None if now_offset is None else stamp + now_offset  # the clock near the message's times, or unknown
+    from auvms_control.trajectory import from_points, trajectory_from_cdr
     try:
-        sampler = sampler_from_msg(msg)
+        frame_id, points = trajectory_from_cdr(data)
+        sampler = from_points(*points)
         check_trajectory(sampler, now, 1.0)
     except ValueError:
         event('refused')
-        return
+        return None
     event('accepted')
-    assert np.all(np.diff(sampler.times) > 0)
+    assert isinstance(frame_id, str)
+    return sampler
+
+
+def _check_sampler(sampler, times):
+    assert np.all(np.diff(sampler.times) > 0) and np.isfinite(sampler.times).all()
     for t in [sampler.t_start, sampler.t_end, *times]:
         # (the sampler evaluates its quintic also far outside the points, then holds the end point: that
         # intermediate may overflow without harm; what it returns must be finite)
@@ -186,3 +192,46 @@ def test_trajectory_from_message_is_finite_or_refused(msg, now_offset, times):
             parts = sampler.sample(t)
         for part in parts:
             assert part.shape == (2,) and np.isfinite(part).all(), (t, part)
+
+
+@SETTINGS
+@given(trajectories(), st.one_of(st.none(), st.floats(-5.0, 105.0)), st.lists(st.floats(-1e10, 1e10), max_size=5))
+def test_trajectory_from_message_is_finite_or_refused(msg, now_offset, times):
+    from rclpy.serialization import serialize_message
+
+    from auvms_control.trajectory import points_from_msg
+    stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+    now = None if now_offset is None else stamp + now_offset  # the clock near the message's times, or unknown
+    data = serialize_message(msg)
+    sampler = _trajectory_or_refusal(data, now)
+    if sampler is None:
+        return
+    _check_sampler(sampler, times)
+    # The bytes say what the message says.
+    ref = points_from_msg(msg)
+    for a, b in zip((sampler.times, sampler.pos, sampler.vel, sampler.acc), ref):
+        assert np.array_equal(a, b)
+
+
+@SETTINGS
+@given(trajectories(), st.data())
+def test_damaged_trajectory_bytes_are_refused_or_finite(msg, data):
+    from rclpy.serialization import serialize_message
+    raw = bytearray(serialize_message(msg))
+    how = data.draw(st.sampled_from(['truncate', 'change', 'both']))
+    if how in ('truncate', 'both'):
+        raw = raw[:data.draw(st.integers(0, len(raw)))]
+    if how in ('change', 'both') and raw:
+        for _ in range(data.draw(st.integers(1, 8))):
+            raw[data.draw(st.integers(0, len(raw) - 1))] = data.draw(st.integers(0, 255))
+    sampler = _trajectory_or_refusal(bytes(raw), None)
+    if sampler is not None:
+        _check_sampler(sampler, [])
+
+
+@SETTINGS
+@given(st.booleans(), st.binary(max_size=400))
+def test_arbitrary_bytes_as_a_trajectory_are_refused_or_finite(cdr_header, raw):
+    sampler = _trajectory_or_refusal(b'\x00\x01\x00\x00' + raw if cdr_header else raw, None)
+    if sampler is not None:
+        _check_sampler(sampler, [])
