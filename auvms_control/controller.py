@@ -50,7 +50,8 @@ same ~1 mm RMS that Gamma = 3, Kc = 10 gives, and Ko = 40 rather than 20 follows
 
 Backends (``simulation.backend``, or ``backend=``): ``reference`` runs the law in NumPy (``_compute_reference``, the
 definition) on the Pinocchio model; ``fast`` (the default) runs the same operations compiled in one call
-(``fastlaw.law``, ~5x less per update; test_controller compares the two).
+(``fastlaw.law``: an update ~22 µs instead of ~75 µs, the rest being Python around it; test_controller compares
+the two).
 
 Robustness: a non-finite or wrongly shaped input, or a numerical failure, holds the last safe output (zeros
 before the first one), leaves the internal state untouched and is counted in ``stats``.

@@ -2,7 +2,7 @@
 
 Why it leaves Python: one update is ~60 operations on 2- and 5-vectors and 2x2 matrices. In NumPy each costs
 ~0.5 µs of call overhead for a few nanoseconds of arithmetic, so the law cannot go below ~35 µs per update
-there (the whole update was ~70 µs); compiled it takes a few µs. The NumPy method stays the reference
+there (the whole update was ~75 µs); compiled it takes ~7 µs (the update ~22 µs with the checks around it). The NumPy method stays the reference
 (the ``reference`` backend), and test_controller checks that the two give the same outputs over closed-loop
 runs of every variant, estimator form, saturation and the null space.
 
