@@ -71,8 +71,14 @@ def test_cli_passes_exact_replay_and_fails_a_changed_controller(lockstep_bag, tm
 
 def test_truncated_bag_replays_its_readable_part(lockstep_bag, replayed, tmp_path, capsys):
     from auvms_control.controller_replay import replay_controller
+    from auvms_sim.bag import read_recoverable
     bag, params = lockstep_bag
-    cut = _truncated_copy(bag, tmp_path / 'cut.mcap', 0.5)
+    # Cut near the middle, but after the chunk that holds the first trajectory message (the trajectory node
+    # starts last, so on a slow machine that chunk can lie past the middle): the cut bag must be replayable.
+    for fraction in (0.5, 0.6, 0.7, 0.8):
+        cut = _truncated_copy(bag, tmp_path / 'cut.mcap', fraction)
+        if any(m.topic.endswith('/trajectory') for m in read_recoverable(cut)):
+            break
     r = replay_controller(cut, str(params))
     assert r['complete'] is False and 'footer' in r['error']
     assert 0 < r['compared'] < replayed['compared']
