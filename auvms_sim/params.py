@@ -347,7 +347,8 @@ def load_yaml(path: str | None, _seen=()) -> dict:
         with open(path, encoding='utf-8') as fh:
             data = yaml.safe_load(fh) or {}
     except yaml.YAMLError as exc:
-        raise ParamError(os.path.basename(path), f'not valid YAML: {exc}') from None
+        # PyYAML's message spans lines (with a caret drawing): one line for the user.
+        raise ParamError(os.path.basename(path), f'not valid YAML: {" ".join(str(exc).split())}') from None
     if not isinstance(data, dict):
         raise ParamError(os.path.basename(path), 'the file must hold a mapping')
     # ROS 2 parameter file: {node-or-/**: {ros__parameters: {...}}}; merge every node section.

@@ -131,18 +131,12 @@ def outcomes(tmp_path_factory, ros_domain_id):
         return dict(pool.map(run, cases))
 
 
-# auvms_sim/params.load_yaml puts PyYAML's multi-line error text into its message; the fix (not in this test's
-# files): ' '.join(str(exc).split()). Until then these three say it in three lines (still no traceback, exit 2).
-MULTILINE_YAML = pytest.mark.xfail(strict=True, reason='params.load_yaml: PyYAML error text spans lines')
-
-
 def _ids():
     from pathlib import Path
     names = ('missing', 'wrong_type', 'not_pd', 'out_of_range', 'misspelt', 'bad_yaml', 'ros_wrong_type',
              'ros_not_pd', 'ros_radius', 'nosuch')
     ids = [c[0] for c in _cases({k: k for k in names}, Path('.'))]
-    return [pytest.param(i, marks=MULTILINE_YAML) if i.split('-')[0] in ('evaluate', 'demo', 'launch')
-            and i.endswith('bad_yaml') else i for i in ids]
+    return ids
 
 
 @pytest.mark.parametrize('case', _ids())
