@@ -167,7 +167,7 @@ def test_demo_and_launcher_start_nothing_on_a_bad_scenario(outcomes, tmp_path_fa
 
 
 def test_every_case_exits_2_without_a_traceback(outcomes):
-    """Also the cases above that are expected to fail their one-line check."""
+    """All the cases at once (a summary of the parametrized test above)."""
     bad = {case: (rc, err[-500:]) for case, (_, _, _, rc, out, err) in outcomes.items()
            if rc != 2 or 'Traceback' in err + out}
     assert not bad, bad

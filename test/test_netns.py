@@ -16,7 +16,7 @@ address other than the namespaces' own (127.0.0.0/8, 198.18.0.0/29): the test as
 
 One run steps through its levels, HOLD s of sim time each, after SETTLE s at no loss and no delay to converge. Per
 level: the measured drop ratio (nftables counters), the share of states whose command reached the simulator's side,
-the loop latency (median, state -> its command, both as received beside the simulator; to a few ms), the max and RMS
+the loop latency (delay levels: median, state -> its command, as received beside the simulator), the max and RMS
 end-effector error (ground truth) over the level's window after a 1 s transition. Three runs:
 
 * loss, default DDS (Fast DDS as shipped): a lost sample of a reliable topic is repaired at the writer's next
@@ -386,7 +386,7 @@ def test_two_hosts_over_a_lossy_delayed_link(hosts, spawn, ros_env, tmp_path, dd
     print('level        dropped  answered  latency ms  max err mm  rms err mm')
     for r in rows:
         level = f'loss {r["value"]:.0%}' if r['kind'] == 'loss' else f'delay {r["value"]} ms'
-        lat = f'{r["latency_ms"]:.1f}'
+        lat = f'{r["latency_ms"]:.0f}' if r['kind'] == 'delay' else '-'  # (to a few ms: see _loop_latency)
         print(f'{level:<12} {r["dropped"]:7.1%}  {r["answered"]:8.1%}  {lat:>10}  {r["max_mm"]:10.2f}  '
               f'{r["rms_mm"]:10.2f}')
 
