@@ -6,7 +6,6 @@ run's ROS_DOMAIN_ID with discovery on localhost (conftest sets both in os.enviro
 """
 from __future__ import annotations
 
-import math
 import time
 from pathlib import Path
 
@@ -144,7 +143,3 @@ def odom_values(msg):
 
 def count_lines(text: str, fragment: str) -> int:
     return sum(1 for line in text.splitlines() if fragment in line)
-
-
-def isclose(a, b, tol):
-    return math.isclose(a, b, abs_tol=tol)
