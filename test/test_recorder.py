@@ -59,7 +59,8 @@ def publisher_main(argv):
     parser.add_argument('--count', type=int, default=400)
     parser.add_argument('--rate', type=float, default=200.0)
     parser.add_argument('--wait-for', nargs='*', default=list(TOPICS),
-                        help='topics that must have a subscriber before publishing starts')
+                        help='topics that must have a subscriber before publishing starts (TOPIC or TOPIC=N '
+                             'for at least N subscribers)')
     args = parser.parse_args(argv)
     stop = []
     signal.signal(signal.SIGINT, lambda *_: stop.append(1))
@@ -77,7 +78,8 @@ def publisher_main(argv):
     latched.publish(make_message(LATCHED[1], 7))
     print('READY', flush=True)
     deadline = time.monotonic() + 30
-    while any(pubs[t].get_subscription_count() < 1 for t in args.wait_for):
+    need = {w.split('=')[0]: int(w.split('=')[1]) if '=' in w else 1 for w in args.wait_for}
+    while any(pubs[t].get_subscription_count() < n for t, n in need.items()):
         if time.monotonic() > deadline:
             print('NO SUBSCRIBER', flush=True)
             return 1
@@ -221,7 +223,8 @@ def test_sigterm_finalizes_too(spawn, tmp_path):
     # later although no /clock is published before it subscribes.
     rec = start_recorder(spawn, out, '-p', f'topics:=["{ROS_PREFIX}/odom", "clock"]', '-p', 'use_sim_time:=true')
     _wait_for_log(rec, 'recording to')
-    pub = start_publisher(spawn, 100, wait_for=[f'{ROS_PREFIX}/odom', '/clock'])
+    # Two /clock subscribers: the recorder's own sim-time clock subscription exists before its recording one.
+    pub = start_publisher(spawn, 100, wait_for=[f'{ROS_PREFIX}/odom', '/clock=2'])
     _wait_line(pub, 'DONE', timeout=60)
     rec.popen.send_signal(signal.SIGTERM)
     assert rec.wait(timeout=20) == 0
