@@ -20,7 +20,7 @@ def _positive(x):
 def test_bench_reports_every_figure(tmp_path, ros_env):
     out = tmp_path / 'bench.json'
     argv = [sys.executable, '-m', 'auvms_control.cli', 'bench', '--json', str(out), '--duration', '1',
-            '--lockstep-duration', '2', '--latency-duration', '3', '--pingpong-samples', '50',
+            '--lockstep-duration', '10', '--latency-duration', '3', '--pingpong-samples', '50',
             '--recorder-seconds', '0.3', '--recorder-max-rate', '1400']
     proc = subprocess.run(argv, env=ros_env, capture_output=True, text=True, timeout=230)
     assert proc.returncode == 0, proc.stderr[-3000:]

@@ -71,14 +71,23 @@ def test_cli_passes_exact_replay_and_fails_a_changed_controller(lockstep_bag, tm
 
 def test_truncated_bag_replays_its_readable_part(lockstep_bag, replayed, tmp_path, capsys):
     from auvms_control.controller_replay import replay_controller
-    from auvms_sim.bag import read_recoverable
+    from auvms_sim.bag import BagReader, BagWriter
     bag, params = lockstep_bag
-    # Cut near the middle, but after the chunk that holds the first trajectory message (the trajectory node
-    # starts last, so on a slow machine that chunk can lie past the middle): the cut bag must be replayable.
-    for fraction in (0.5, 0.6, 0.7, 0.8):
-        cut = _truncated_copy(bag, tmp_path / 'cut.mcap', fraction)
-        if any(m.topic.endswith('/trajectory') for m in read_recoverable(cut)):
-            break
+    # The recorder may take the latched trajectory message late (discovery), so it can stand anywhere in the
+    # file. Rewrite the bag with its first trajectory message first (log time just before the first message),
+    # then cut the rewritten file in half: the readable half then holds the trajectory and the run's start.
+    reader = BagReader(bag)
+    msgs = list(reader)
+    first_traj = next(m for m in msgs if m.topic.endswith('/trajectory'))
+    whole = tmp_path / 'reordered.mcap'
+    with BagWriter(str(whole)) as w:
+        for name, info in reader.topics.items():
+            w.add_topic(name, info.type, info.qos_profiles)
+        w.write(first_traj.topic, first_traj.data, msgs[0].log_time_ns - 1)
+        for m in msgs:
+            if m is not first_traj:
+                w.write(m.topic, m.data, m.log_time_ns)
+    cut = _truncated_copy(whole, tmp_path / 'cut.mcap', 0.5)
     r = replay_controller(cut, str(params))
     assert r['complete'] is False and 'footer' in r['error']
     assert 0 < r['compared'] < replayed['compared']

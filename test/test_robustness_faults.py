@@ -261,9 +261,12 @@ def test_controller_killed_and_restarted_mid_run_recovers(spawn, tmp_path):
     thrust = np.array([d.effort for _, d in reader.decoded_messages(['/auvms/ground_truth/thrusters'])])
     thrust_t = np.array([stamp_of(d) for _, d in reader.decoded_messages(['/auvms/ground_truth/thrusters'])]) / SEC
     assert all_finite(thrust)
-    idle = (thrust_t > t_dead + 1.1) & (thrust_t < t_back)
+    # The idle window ends 0.5 s after the zeroing at the latest: the recorder discovers the restarted
+    # controller's publishers 2-3 s late on this host, so its first commands can be missing from the bag and
+    # t_back (the first recorded one) later than the first applied one.
+    idle = (thrust_t > t_dead + 1.1) & (thrust_t < min(t_back, t_dead + 1.6))
     assert idle.sum() > 20 and np.abs(thrust[idle]).max() < 0.2, np.abs(thrust[idle]).max()
-    idle_js = (t > t_dead + 1.1) & (t < t_back)
+    idle_js = (t > t_dead + 1.1) & (t < min(t_back, t_dead + 1.6))
     assert np.abs(S['joint_effort'][idle_js]).max() < 1e-3
     err = sim.output()[1]
     assert 'cmd/thrusters: no command for 0.5 s (sim time): actuators commanded to zero' in err
