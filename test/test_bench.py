@@ -42,7 +42,8 @@ def test_bench_reports_every_figure(tmp_path, ros_env):
     for key in ('lockstep_cpu_us_per_period', 'free_run_cpu_us_per_period'):
         cpu = res[key]
         assert set(cpu) == {'simulator', 'controller', 'trajectory', 'recorder', 'total'}, key
-        assert all(_positive(v) for v in cpu.values())
+        # /proc counts CPU in 10 ms ticks: a node that did little over a short run can read 0, never less
+        assert all(isinstance(v, float) and v >= 0 for v in cpu.values()) and cpu['total'] > 0, cpu
         assert cpu['total'] == pytest.approx(sum(v for k, v in cpu.items() if k != 'total'), abs=0.5)
 
     # the recorder: every rate tried up to the cap, the last lossless one reported, the limit named
