@@ -98,7 +98,8 @@ def _processes_using(path) -> list:
 @pytest.mark.skipif(not sys.platform.startswith('linux'), reason='reads /proc')
 def test_demo_interrupted_stops_every_node_and_writes_what_it_has(spawn, tmp_path):
     out = tmp_path / 'demo'
-    proc = _demo(spawn, out, '--duration', 20, name='demo')
+    # 60 s of sim: it is interrupted at 10 %, long before the end, even if this test sees the progress late.
+    proc = _demo(spawn, out, '--duration', 60, name='demo')
     # Running: the progress reached 10 % (non-terminal progress prints every 10 %).
     assert wait_for(lambda: '(10 %)' in proc.output()[1] or not proc.running(), 180), proc.output()[1][-2000:]
     assert proc.running()
@@ -107,7 +108,7 @@ def test_demo_interrupted_stops_every_node_and_writes_what_it_has(spawn, tmp_pat
     assert proc.wait(timeout=60) == 130
     metrics = json.loads((out / 'metrics.json').read_text())
     assert metrics['incomplete'].startswith('interrupted')
-    assert 0 < metrics['samples'] < 20 / 0.005
+    assert 0 < metrics['samples'] < 60 / 0.005
     assert wait_for(lambda: not _processes_using(out), 20), 'nodes left running after Ctrl-C'
     assert 'Traceback' not in proc.output()[1]
 
