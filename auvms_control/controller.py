@@ -321,6 +321,7 @@ class TaskSpaceController:
             tau_ct = M_mu @ (mudd_r + self.Kc @ chi) - tau_hat + tm['N_mu']
 
         tau = J.T @ tau_ct
+        ns_integral = None  # (no null-space term: nothing to keep)
         if p.uses_nullspace:
             # Reference configuration: heading and posture held, the vehicle where that posture puts the end
             # effector on mu_d (so J q_ref ~ mu_d: the reference agrees with the task and the projection keeps it).
@@ -357,13 +358,16 @@ class TaskSpaceController:
                             tau_ct=tau_ct, tau_ct_applied=tau_ct_applied, tau_dis_hat=tau_hat.copy(), error=e,
                             mu=mu, saturated=sat, held=False)
 
+        return out, self._committer(t, integral, ns_integral)
+
+    def _committer(self, t, integral, ns_integral):
+        """What an accepted update keeps: the integrals and its time (both law paths)."""
         def commit():
             self.integral = integral
-            if p.uses_nullspace:
+            if self.params.uses_nullspace:
                 self.ns_integral = ns_integral
             self.t_prev = t
-
-        return out, commit
+        return commit
 
     def _reference_configuration(self, mu_d) -> np.ndarray:
         """q_ref = [mu_d - r(heading, posture), heading, posture] (a fresh array); r, the end effector seen from
@@ -399,10 +403,4 @@ class TaskSpaceController:
                             tau_ct=tau_ct, tau_ct_applied=tau_ct_applied, tau_dis_hat=tau_hat.copy(), error=e,
                             mu=mu, saturated=bool(sat), held=False)
 
-        def commit():
-            self.integral = integral
-            if p.uses_nullspace:
-                self.ns_integral = ns_integral
-            self.t_prev = t
-
-        return out, commit
+        return out, self._committer(t, integral, ns_integral)
