@@ -57,7 +57,7 @@ class ControllerNodeParams:
     state_timeout: float = _f(0.5, 'pos', 'wall s without a state after which zero commands are published once')
     stamp_tolerance: float = _f(1.0, 'pos', 'sim s a state or trajectory stamp may lead the clock (else refused)')
     diagnostics_period: float = _f(1.0, 'pos', 'wall s between /diagnostics messages')
-    qos_depth: int = _i(10, 'pos', 'keep-last depth of the state and command topics')
+    qos_depth: int = _i(500, 'pos', 'keep-last depth of the state and command topics')
 
 
 @dataclass

@@ -62,8 +62,10 @@ class SimulatorNodeParams:
     ground_truth_period: float = _f(0.0, 'nonneg', 'sim s between ground_truth/* messages; 0 = with every state '
                                                    '(four messages a period: a large part of its cost)')
     diagnostics_period: float = _f(1.0, 'pos', 'wall s between /diagnostics messages')
-    qos_depth: int = _i(10, 'pos', 'keep-last depth of the publishers and subscriptions (observers that fall '
-                                   'behind a lockstep run by more than this lose messages)')
+    # 500 = 2.5 s at 200 Hz: a recorder starved of CPU for a moment (another node starting on a 2-core machine)
+    # must not lose states; a reliable keep-last writer overwrites what a slow reader has not yet taken.
+    qos_depth: int = _i(500, 'pos', 'keep-last depth of the publishers and subscriptions (observers that fall '
+                                    'behind by more than this lose messages)')
 
 
 def _controller_rate_default() -> float:
