@@ -36,6 +36,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
+from auvms_sim import cdr
 from auvms_sim import conversions as cv
 from auvms_sim.nodeutil import TypedParameters, defaults_of, field_docs, run_node, usage_text
 from auvms_sim.params import PLANT_SECTIONS, PlantParams, _b, _f, _i, from_dict
@@ -57,6 +58,9 @@ class ControllerNodeParams:
     state_timeout: float = _f(0.5, 'pos', 'wall s without a state after which zero commands are published once')
     stamp_tolerance: float = _f(1.0, 'pos', 'sim s a state or trajectory stamp may lead the clock (else refused)')
     diagnostics_period: float = _f(1.0, 'pos', 'wall s between /diagnostics messages')
+    # Only observers read them (recorder, plots), and every message costs each reader a wake-up.
+    observers_period: float = _f(0.0, 'nonneg', 'sim s between controller/* messages (body_wrench, '
+                                                'tracking_error, disturbance_estimate); 0 = with every answer')
     qos_depth: int = _i(500, 'pos', 'keep-last depth of the state and command topics')
 
 
@@ -192,8 +196,14 @@ class ControllerNode(Node):
         # The newest state only: a controller that falls behind a free-running simulator answers the present,
         # not a queue of past states (lockstep has one state in flight, so nothing is lost there).
         latest = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
-        self.create_subscription(Odometry, 'odom', self._on_odom, latest)
-        self.create_subscription(JointState, 'joint_states', self._on_joint_states, latest)
+        # Raw, read by auvms_sim.cdr and checked by the conversions (an rclpy Odometry object costs tens of µs).
+        self.create_subscription(Odometry, 'odom', self._on_odom, latest, raw=True)
+        self.create_subscription(JointState, 'joint_states', self._on_joint_states, latest, raw=True)
+        # The outputs as CDR bytes (auvms_sim.cdr; test_cdr.py checks them against rclpy's serialization).
+        self.wire_thr = cdr.JointStateWriter(cv.THRUSTER_NAMES, positions=False, velocities=False)
+        self.wire_jt = cdr.JointStateWriter(cv.JOINT_NAMES, positions=False, velocities=False)
+        self.wire_wrench = cdr.PlanarVectorWriter('wrench', cv.BASE_LINK)
+        self.wire_vector = cdr.PlanarVectorWriter('vector', cv.WORLD)
         # Raw: rclpy would build ~10 Python objects per point (~2 ms a message, a stall of the loop); the few
         # numbers needed are read from the bytes (trajectory.trajectory_from_cdr).
         self.create_subscription(MultiDOFJointTrajectory, 'trajectory', self._on_trajectory, traj_qos, raw=True)
@@ -212,6 +222,7 @@ class ControllerNode(Node):
         self.psi_prev = None
         self.started = False
         self.last_state_wall = None
+        self.next_observers_t = -math.inf  # sim s: controller/* topics due (observers_period)
         self.timed_out = False
         self._warned_at = {}
         # On wall time, not the node's (sim) clock: when the simulator stops, /clock stops with its state, and a
@@ -259,9 +270,9 @@ class ControllerNode(Node):
             return False
         return True
 
-    def _on_odom(self, msg):
+    def _on_odom(self, data):
         try:
-            odom = cv.odometry_to_vehicle(msg)
+            odom = cv.odometry_to_vehicle(cdr.read_odometry(data))
         except cv.MessageError as exc:
             self.counters['refused_odom'] += 1
             self._warn('odom', f'odom refused: {exc} [{self.counters["refused_odom"]} so far]')
@@ -270,9 +281,9 @@ class ControllerNode(Node):
             self.odom = odom
             self._try_pair()
 
-    def _on_joint_states(self, msg):
+    def _on_joint_states(self, data):
         try:
-            arm = cv.joint_state_to_arm(msg)
+            arm = cv.joint_state_to_arm(cdr.read_joint_state(data))
         except cv.MessageError as exc:
             self.counters['refused_joint_states'] += 1
             self._warn('js', f'joint_states refused: {exc} [{self.counters["refused_joint_states"]} so far]')
@@ -342,14 +353,16 @@ class ControllerNode(Node):
         out = self.ctrl.update(t, q, qd, *desired)
         self.counters['states'] += 1
         self._publish(stamp, out.thrusters, out.joint_torques)
-        st = cv.ns_to_stamp(stamp)
-        self.pub_wrench.publish(cv.wrench_msg(st, out.body_wrench))
-        self.pub_error.publish(cv.vector_msg(st, out.error))
-        self.pub_dist.publish(cv.vector_msg(st, out.tau_dis_hat))
+        period = self.cfg.node.observers_period
+        if period > 0 and t < self.next_observers_t - 1e-9:
+            return
+        self.next_observers_t = t + period
+        self.pub_wrench.publish(self.wire_wrench.encode(stamp, out.body_wrench))
+        self.pub_error.publish(self.wire_vector.encode(stamp, out.error))
+        self.pub_dist.publish(self.wire_vector.encode(stamp, out.tau_dis_hat))
 
     def _publish(self, stamp, thrusters, torques):
-        st = cv.ns_to_stamp(stamp)
-        msgs = (cv.command_msg(st, cv.THRUSTER_NAMES, thrusters), cv.command_msg(st, cv.JOINT_NAMES, torques))
+        msgs = (self.wire_thr.encode(stamp, thrusters), self.wire_jt.encode(stamp, torques))
         self.pub_thr.publish(msgs[0])
         self.pub_jt.publish(msgs[1])
         self.last_stamp = stamp

@@ -82,19 +82,15 @@ def _time_msg(ns: int):
     return Time(sec=sec, nanosec=nsec)
 
 
-def _duration_msg(ns: int):
-    from builtin_interfaces.msg import Duration
-    sec, nsec = divmod(int(ns), NS)
-    return Duration(sec=sec, nanosec=nsec)
-
-
 def _make_node():
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-    from geometry_msgs.msg import PoseStamped, Transform, Twist
+    from geometry_msgs.msg import PoseStamped
     from rclpy.node import Node
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
     from rosgraph_msgs.msg import Clock
-    from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
+    from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+    from auvms_sim.cdr import TrajectoryWriter
 
     class TrajectoryNode(Node):
         def __init__(self):
@@ -113,6 +109,7 @@ def _make_node():
             self.pose_mu0 = None  # (mu0, stamp ns) of the first pose
             self.seen_ns = 0      # latest sim time seen in /clock or a pose stamp
             self.clock_ns = None  # first /clock
+            self.wire = TrajectoryWriter(JOINT_NAME)
             self.pub = self.create_publisher(MultiDOFJointTrajectory, 'trajectory', QoSProfile(
                 depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL))
             reliable10 = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
@@ -234,24 +231,9 @@ def _make_node():
                 return
             knots = self.plan.window_ns(self._now_ns(), self._dt_ns(), int(round(self.p.horizon * NS)))
             pos, vel, acc = self.plan.sample_ns(knots)
-            msg = MultiDOFJointTrajectory()
-            msg.header.stamp = _time_msg(knots[0])
-            msg.header.frame_id = 'world'
-            msg.joint_names = [JOINT_NAME]
-            points = []
-            for k, p, v, a in zip((knots - knots[0]).tolist(), pos.tolist(), vel.tolist(), acc.tolist()):
-                pt = MultiDOFJointTrajectoryPoint()
-                tr = Transform()
-                tr.translation.x, tr.translation.y = p
-                tr.rotation.w = 1.0  # orientation is not part of the task
-                tw, ta = Twist(), Twist()
-                tw.linear.x, tw.linear.y = v
-                ta.linear.x, ta.linear.y = a
-                pt.transforms, pt.velocities, pt.accelerations = [tr], [tw], [ta]
-                pt.time_from_start = _duration_msg(k)
-                points.append(pt)
-            msg.points = points
-            self.pub.publish(msg)
+            # As CDR bytes (auvms_sim.cdr; conversions.trajectory_msg is the same message as an object, ~50x
+            # slower to build and send: a stall of the loop at every message).
+            self.pub.publish(self.wire.encode(int(knots[0]), knots - knots[0], pos, vel, acc))
             self.published += 1
 
         def _tick(self):

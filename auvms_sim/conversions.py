@@ -253,6 +253,37 @@ def parse_command(msg: JointState, names: Sequence[str], what: str) -> tuple[int
     return stamp_ns(msg.header.stamp), values
 
 
+# --- trajectory ---------------------------------------------------------------------------------------------------
+
+def trajectory_msg(stamp_ns: int, offsets_ns, pos, vel, acc, joint_name: str, frame_id: str = WORLD):
+    """MultiDOFJointTrajectory of one joint: per point a translation (x, y, 0) with identity rotation, linear
+    velocity and acceleration (x, y, 0), time_from_start = offsets_ns (the trajectory node sends the same
+    message as CDR bytes: auvms_sim.cdr.TrajectoryWriter; this is its reference)."""
+    from builtin_interfaces.msg import Duration
+    from geometry_msgs.msg import Transform, Twist
+    from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
+    msg = MultiDOFJointTrajectory()
+    msg.header.stamp = ns_to_stamp(stamp_ns)
+    msg.header.frame_id = frame_id
+    msg.joint_names = [joint_name]
+    points = []
+    for k, p, v, a in zip(np.asarray(offsets_ns).tolist(), np.asarray(pos).tolist(), np.asarray(vel).tolist(),
+                          np.asarray(acc).tolist()):
+        pt = MultiDOFJointTrajectoryPoint()
+        tr = Transform()
+        tr.translation.x, tr.translation.y = p
+        tr.rotation.w = 1.0
+        tw, ta = Twist(), Twist()
+        tw.linear.x, tw.linear.y = v
+        ta.linear.x, ta.linear.y = a
+        pt.transforms, pt.velocities, pt.accelerations = [tr], [tw], [ta]
+        sec, nanosec = divmod(int(k), NS)
+        pt.time_from_start = Duration(sec=sec, nanosec=nanosec)
+        points.append(pt)
+    msg.points = points
+    return msg
+
+
 # --- controller outputs -----------------------------------------------------------------------------------------
 
 def wrench_msg(stamp, wrench: Sequence[float], frame_id: str = BASE_LINK) -> WrenchStamped:

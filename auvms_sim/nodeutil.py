@@ -211,6 +211,7 @@ def run_node(make_node: Callable[[], object], argv=None, usage: str = '', prog: 
         return 0
     if sim_time:
         argv = sim_time_args(argv)
+    import gc
     import signal
     import time
 
@@ -236,6 +237,10 @@ def run_node(make_node: Callable[[], object], argv=None, usage: str = '', prog: 
             return EXIT_BAD_PARAMS
         executor = make_executor()
         executor.add_node(node)
+        # Everything made at start (modules, compiled kernels, the node) is never garbage: out of the collector's
+        # sight, a full collection no longer walks it (a pause of milliseconds in the loop otherwise).
+        gc.collect()
+        gc.freeze()
         while rclpy.ok() and not node.finished and not stop:
             executor.spin_once(timeout_sec=0.1)
         if node.finished and not stop:

@@ -35,6 +35,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from visualization_msgs.msg import MarkerArray
 
+from . import cdr
 from . import conversions as cv
 from .latency import LatencyMeter
 from .nodeutil import TypedParameters, defaults_of, field_docs, run_node, usage_text
@@ -59,8 +60,13 @@ class SimulatorNodeParams:
     lockstep_timeout: float = _f(0.2, 'pos', 'lockstep: wall s without an answer before the state is re-sent '
                                              '(keep it below the controller state_timeout)')
     markers_period: float = _f(0.1, 'nonneg', 'sim s between MarkerArray messages; 0 = none')
+    # Every message costs each of its readers a wake-up (tens of µs of CPU on both sides): the topics that only
+    # observers read can come less often than the states (auvms bench measures what that buys in lockstep).
     ground_truth_period: float = _f(0.0, 'nonneg', 'sim s between ground_truth/* messages; 0 = with every state '
                                                    '(four messages a period: a large part of its cost)')
+    pose_period: float = _f(0.0, 'nonneg', 'sim s between end_effector/pose messages; 0 = with every state')
+    clock_period: float = _f(0.0, 'nonneg', 'sim s between /clock messages; 0 = with every state (keep it well '
+                                            'below the controller stamp_tolerance, 1 s)')
     diagnostics_period: float = _f(1.0, 'pos', 'wall s between /diagnostics messages')
     # 500 = 2.5 s at 200 Hz: a recorder starved of CPU for a moment (another node starting on a 2-core machine)
     # must not lose states; a reliable keep-last writer overwrites what a slow reader has not yet taken.
@@ -185,8 +191,15 @@ class SimulatorNode(Node):
         # anything the controller sends after it for the same stamp (its zero output after a state timeout) could
         # replace it. A backlog costs little here (free run only keeps the latest; nothing is integrated per
         # command).
-        self.create_subscription(JointState, 'cmd/thrusters', self._on_thrusters, qos)
-        self.create_subscription(JointState, 'cmd/joint_torques', self._on_joint_torques, qos)
+        # Raw: the bytes are read by auvms_sim.cdr (a few µs; an rclpy message object costs tens), then checked by
+        # the same conversions as a message object.
+        self.create_subscription(JointState, 'cmd/thrusters', self._on_thrusters, qos, raw=True)
+        self.create_subscription(JointState, 'cmd/joint_torques', self._on_joint_torques, qos, raw=True)
+        # The loop's messages are written as CDR bytes (auvms_sim.cdr; test_cdr.py checks them against rclpy's).
+        self.wire_odom = cdr.OdometryWriter()
+        self.wire_arm = cdr.JointStateWriter(cv.JOINT_NAMES)
+        self.wire_pose = cdr.PoseWriter()
+        self.wire_thrust = cdr.JointStateWriter(cv.THRUSTER_NAMES, positions=False, velocities=False)
 
         self.counters = {'steps': 0, 'plant_steps': 0, 'refused_commands': 0, 'refused_thrusters': 0,
                          'refused_joint_torques': 0, 'stale_commands': 0, 'future_commands': 0,
@@ -197,8 +210,7 @@ class SimulatorNode(Node):
         self.timed_out = {'thrusters': False, 'joint_torques': False}
         self._warned_at = {}
         self.latency = LatencyMeter()  # state published -> both commands of its stamp received (/diagnostics)
-        self.next_marker_t = 0.0
-        self.next_truth_t = 0.0
+        self.next_due = {'clock': 0.0, 'pose': 0.0, 'truth': 0.0, 'markers': 0.0}  # sim s (_due)
         self.wall_end = None  # wall time the duration was reached
         self._observers_due = False  # the current state's observer topics are still to be published
         self.wall_start = None
@@ -246,15 +258,15 @@ class SimulatorNode(Node):
             self._warned_at[key] = now
             self.get_logger().warning(text)
 
-    def _on_thrusters(self, msg):
-        self._on_command(msg, 'thrusters', cv.THRUSTER_NAMES, 'cmd/thrusters')
+    def _on_thrusters(self, data):
+        self._on_command(data, 'thrusters', cv.THRUSTER_NAMES, 'cmd/thrusters')
 
-    def _on_joint_torques(self, msg):
-        self._on_command(msg, 'joint_torques', cv.JOINT_NAMES, 'cmd/joint_torques')
+    def _on_joint_torques(self, data):
+        self._on_command(data, 'joint_torques', cv.JOINT_NAMES, 'cmd/joint_torques')
 
-    def _on_command(self, msg, key, names, topic):
+    def _on_command(self, data, key, names, topic):
         try:
-            stamp, values = cv.parse_command(msg, names, topic)
+            stamp, values = cv.parse_command(cdr.read_joint_state(data, topic), names, topic)
         except cv.MessageError as exc:
             self.counters['refused_commands'] += 1
             self.counters[f'refused_{key}'] += 1
@@ -326,10 +338,10 @@ class SimulatorNode(Node):
         self.counters['steps'] += 1
         self.counters['plant_steps'] += self.cfg.substeps
         self.stamp = cv.time_to_ns(self.plant.t)
-        self._publish_state()
         d = self.cfg.node.duration
-        if d > 0 and self.plant.t >= d - 0.5 * self.plant.dt:
-            self.finished = True
+        self.finished = d > 0 and self.plant.t >= d - 0.5 * self.plant.dt  # (the last state: every topic)
+        self._publish_state()
+        if self.finished:
             self.wall_end = time.monotonic()
             self._publish_observers()
             self.get_logger().info(f'duration {d:g} s reached after {self.counters["steps"]} control periods '
@@ -360,12 +372,13 @@ class SimulatorNode(Node):
         free run at the next tick before the advance, so that this state's commands reach an idle simulator
         (their latency is then the controller's and the transport's, not the cost of these messages)."""
         m, s = self.measurement, self.plant.state
-        t = s.t
-        self.latency.sent(self.stamp)
-        self.pub_odom.publish(cv.odometry_msg(t, m.q, m.nu, self.pose_var, self.twist_var))
-        self.pub_js.publish(cv.arm_state_msg(t, m.q, m.qd, s.joint_torque))
+        ns = self.stamp
+        self.latency.sent(ns)
+        self.pub_odom.publish(self.wire_odom.encode(ns, m.q, m.nu, self.pose_var, self.twist_var))
+        self.pub_js.publish(self.wire_arm.encode(ns, m.q[3:5], m.qd[3:5], s.joint_torque))
         self.last_publish_wall = time.monotonic()
-        self.pub_clock.publish(cv.clock_msg(t))
+        if self._due('clock', self.cfg.node.clock_period, s.t):
+            self.pub_clock.publish(cdr.clock_cdr(ns))
         self._observers_due = True
         if self.cfg.node.mode != 'free_run':
             self._publish_observers()
@@ -377,28 +390,38 @@ class SimulatorNode(Node):
         self._observers_due = False
         m, s = self.measurement, self.plant.state
         t = s.t
-        if self.pub_ee.get_subscription_count():
-            self.pub_ee.publish(cv.end_effector_msg(t, m.q, self.model.end_effector(m.q)))
-        gp = self.cfg.node.ground_truth_period
-        if gp <= 0 or t >= self.next_truth_t - 1e-9:
-            self.next_truth_t = t + gp
+        node = self.cfg.node
+        if self._due('pose', node.pose_period, t) and self.pub_ee.get_subscription_count():
+            self.pub_ee.publish(self._ee_cdr(m.q))
+        if self._due('truth', node.ground_truth_period, t):
             self._publish_truth(t, s)
-        mp = self.cfg.node.markers_period
-        if mp > 0 and t >= self.next_marker_t - 1e-9:
-            self.next_marker_t = t + mp
+        if node.markers_period > 0 and self._due('markers', node.markers_period, t):
             if self.pub_markers.get_subscription_count():
                 self.pub_markers.publish(cv.markers_msg(t, s.q, self.model.frame_positions(s.q), self.hull,
                                                         self.link_radii))
 
+    def _due(self, key: str, period: float, t: float) -> bool:
+        """Whether the topic group ``key``, sent every ``period`` sim s (0: every state), is due at ``t``; the final
+        state of a run is always sent."""
+        if period <= 0 or self.finished or t >= self.next_due[key] - 1e-9:
+            self.next_due[key] = t + period
+            return True
+        return False
+
+    def _ee_cdr(self, q):
+        """conversions.end_effector_msg as bytes: position mu, heading of link 2 (psi + theta1 + theta2)."""
+        return self.wire_pose.encode(self.stamp, self.model.end_effector(q), float(q[2] + q[3] + q[4]))
+
     def _publish_truth(self, t, s):
+        ns = self.stamp
         if self.pub_gt_odom.get_subscription_count():
-            self.pub_gt_odom.publish(cv.odometry_msg(t, s.q, self.model.body_velocity(s.q, s.qd)))
+            self.pub_gt_odom.publish(self.wire_odom.encode(ns, s.q, self.model.body_velocity(s.q, s.qd)))
         if self.pub_gt_js.get_subscription_count():
-            self.pub_gt_js.publish(cv.arm_state_msg(t, s.q, s.qd, s.joint_torque))
+            self.pub_gt_js.publish(self.wire_arm.encode(ns, s.q[3:5], s.qd[3:5], s.joint_torque))
         if self.pub_gt_ee.get_subscription_count():
-            self.pub_gt_ee.publish(cv.end_effector_msg(t, s.q, self.model.end_effector(s.q)))
+            self.pub_gt_ee.publish(self._ee_cdr(s.q))
         if self.pub_gt_thr.get_subscription_count():
-            self.pub_gt_thr.publish(cv.joint_state_msg(t, cv.THRUSTER_NAMES, effort=s.thrust))
+            self.pub_gt_thr.publish(self.wire_thrust.encode(ns, s.thrust))
 
     def _publish_diagnostics(self):
         self.counters['parameter_changes_refused'] = self.params.refused

@@ -1,0 +1,320 @@
+"""The control loop's messages as CDR bytes, written and read without building rclpy message objects.
+
+Why: in the ROS lockstep loop most of the CPU went into rclpy's message objects, not into the dynamics or the
+law: building an Odometry costs ~18 µs before a field is set, and its conversion to C at publish another
+~20 µs; a raw subscription plus a struct read is a few µs. rclpy publishes ``bytes`` as an already serialized
+message and hands a raw subscription the bytes it took, so the nodes of the loop (simulator, controller) write
+and read the wire format directly here.
+
+The wire format is what rmw_fastrtps writes: a 4-byte encapsulation header (00 01 00 00: CDR, little-endian),
+then XCDR1 with every primitive aligned to its size, counted from the end of that header; strings are a uint32
+length (with the NUL), the bytes and a NUL; sequences a uint32 count, then the elements (a sequence of doubles is
+padded to 8 only when it has an element).
+
+The reference is rclpy's own serialization: test/test_cdr.py checks that every writer here gives the bytes of
+``serialize_message`` of the message that auvms_sim.conversions builds from the same numbers, and that every
+reader gives the fields of ``deserialize_message`` (random messages, and truncated or garbled bytes: a
+MessageError, never another exception). The views that readers return carry the attribute paths that the
+conversions read (``msg.header.stamp.sec``, ``msg.pose.pose.position.x``, ...), so the checks of a message (NaN,
+names, lengths, stamps) stay in one place: auvms_sim.conversions.
+"""
+from __future__ import annotations
+
+import math
+import struct
+from types import SimpleNamespace
+from typing import Sequence
+
+import numpy as np
+
+from .conversions import BASE_LINK, NS, WORLD, MessageError
+
+HEADER = b'\x00\x01\x00\x00'  # CDR, little-endian, no options
+_U32 = struct.Struct('<I')
+_STAMP = struct.Struct('<iI')
+
+
+def _stamp_of(ns: int) -> tuple[int, int]:
+    if ns < 0:
+        raise MessageError(f'negative time {ns} ns')
+    return divmod(int(ns), NS)
+
+
+# --- writing: templates of a fixed shape --------------------------------------------------------------------------
+
+class Template:
+    """The bytes of a message whose shape is fixed (its strings and sequence lengths are constants), with slots
+    where the numbers go. Built once per publisher; ``encode`` copies the template and writes the numbers in
+    place: a few struct/NumPy calls, whatever the message's depth of nesting."""
+
+    def __init__(self):
+        self.buf = bytearray(HEADER)
+        self.slots: list[tuple[int, str, int]] = []  # (offset, kind 'stamp' | 'f8', count)
+
+    # Fields in the order of the message definition.
+    def _align(self, n: int) -> None:
+        self.buf += bytes(-(len(self.buf) - 4) % n)
+
+    def u32(self, value: int) -> 'Template':
+        self._align(4)
+        self.buf += _U32.pack(value)
+        return self
+
+    def string(self, text: str) -> 'Template':
+        raw = text.encode('utf-8') + b'\x00'
+        self.u32(len(raw))
+        self.buf += raw
+        return self
+
+    def strings(self, texts: Sequence[str]) -> 'Template':
+        self.u32(len(texts))
+        for s in texts:
+            self.string(s)
+        return self
+
+    def stamp(self) -> 'Template':
+        """A builtin_interfaces/Time slot."""
+        self._align(4)
+        self.slots.append((len(self.buf), 'stamp', 1))
+        self.buf += bytes(8)
+        return self
+
+    def doubles(self, n: int) -> 'Template':
+        """A slot of n doubles (a fixed array, or consecutive double fields)."""
+        if n:
+            self._align(8)
+            self.slots.append((len(self.buf), 'f8', n))
+            self.buf += bytes(8 * n)
+        return self
+
+    def double_seq(self, n: int) -> 'Template':
+        """A sequence<double> of length n: its count, then a slot of n doubles."""
+        return self.u32(n).doubles(n)
+
+    def header(self, frame_id: str) -> 'Template':
+        """std_msgs/Header: a stamp slot, then the constant frame_id."""
+        return self.stamp().string(frame_id)
+
+    def encode(self, *values) -> bytes:
+        """The message with ``values`` in the slots, in order: an integer ns for a stamp, n numbers for a slot
+        of n doubles."""
+        if len(values) != len(self.slots):
+            raise ValueError(f'{len(self.slots)} slots, {len(values)} values')
+        buf = bytearray(self.buf)
+        for (off, kind, n), v in zip(self.slots, values):
+            if kind == 'stamp':
+                _STAMP.pack_into(buf, off, *_stamp_of(v))
+            else:
+                a = np.asarray(v, dtype='<f8')
+                if a.shape != (n,):
+                    raise ValueError(f'slot at byte {off}: {n} doubles expected, got shape {a.shape}')
+                buf[off:off + 8 * n] = a.tobytes()
+        return bytes(buf)
+
+
+class OdometryWriter:
+    """nav_msgs/Odometry as auvms_sim.conversions.odometry_msg builds it: pose (x, y, psi) in ``frame_id``, twist
+    (u, v, r) in ``child_frame_id``, variances on the covariance diagonals."""
+
+    def __init__(self, frame_id: str = WORLD, child_frame_id: str = BASE_LINK):
+        # pose (7) + its covariance (36) + twist (6) + its covariance (36) are consecutive doubles: one slot.
+        self.t = Template().header(frame_id).string(child_frame_id).doubles(7 + 36 + 6 + 36)
+        self._values = np.zeros(85)
+
+    def encode(self, ns: int, q, nu, pose_var=(0.0, 0.0, 0.0), twist_var=(0.0, 0.0, 0.0)) -> bytes:
+        v = self._values
+        half = 0.5 * float(q[2])
+        v[0], v[1] = q[0], q[1]
+        v[5], v[6] = math.sin(half), math.cos(half)         # quaternion z, w (yaw_quaternion)
+        v[7], v[14], v[42] = pose_var                         # covariance diagonal: x, y, yaw
+        v[43], v[44], v[48] = nu[0], nu[1], nu[2]             # linear x, y; angular z
+        v[49], v[56], v[84] = twist_var
+        return self.t.encode(ns, v)
+
+
+class JointStateWriter:
+    """sensor_msgs/JointState with constant names; ``positions``/``velocities``/``efforts``: whether the message
+    carries that field (a command carries only effort, as conversions.command_msg)."""
+
+    def __init__(self, names: Sequence[str], positions: bool = True, velocities: bool = True, efforts: bool = True,
+                 frame_id: str = ''):
+        n = len(names)
+        self.t = Template().header(frame_id).strings(list(names))
+        for present in (positions, velocities, efforts):
+            self.t.double_seq(n if present else 0)
+        self.present = [p for p in (positions, velocities, efforts) if p and n]
+
+    def encode(self, ns: int, *fields) -> bytes:
+        """fields: one array per field present, in the order position, velocity, effort."""
+        return self.t.encode(ns, *fields)
+
+
+class PoseWriter:
+    """geometry_msgs/PoseStamped as conversions.pose_msg: (x, y) and yaw."""
+
+    def __init__(self, frame_id: str = WORLD):
+        self.t = Template().header(frame_id).doubles(7)
+        self._values = np.zeros(7)
+
+    def encode(self, ns: int, xy, yaw: float) -> bytes:
+        v = self._values
+        v[0], v[1] = xy[0], xy[1]
+        v[5], v[6] = math.sin(0.5 * yaw), math.cos(0.5 * yaw)
+        return self.t.encode(ns, v)
+
+
+class PlanarVectorWriter:
+    """geometry_msgs/Vector3Stamped (x, y, 0) or WrenchStamped (force x, y, 0; torque 0, 0, N) as
+    conversions.vector_msg / wrench_msg."""
+
+    def __init__(self, kind: str, frame_id: str):
+        if kind not in ('vector', 'wrench'):
+            raise ValueError(kind)
+        self.kind = kind
+        self.t = Template().header(frame_id).doubles(3 if kind == 'vector' else 6)
+        self._values = np.zeros(3 if kind == 'vector' else 6)
+
+    def encode(self, ns: int, values) -> bytes:
+        v = self._values
+        v[0], v[1] = values[0], values[1]
+        if self.kind == 'wrench':
+            v[5] = values[2]
+        return self.t.encode(ns, v)
+
+
+def clock_cdr(ns: int) -> bytes:
+    """rosgraph_msgs/Clock."""
+    return HEADER + _STAMP.pack(*_stamp_of(ns))
+
+
+# --- reading: views of the fields the conversions check ----------------------------------------------------------
+
+class _Reader:
+    """Sequential CDR reader over one message; every bound is checked (MessageError, never an IndexError)."""
+
+    def __init__(self, data, what: str):
+        self.buf = memoryview(data)
+        self.what = what
+        if len(self.buf) < 4 or self.buf[0] != 0 or self.buf[1] != 1:
+            raise MessageError(f'{what}: not a little-endian CDR message')
+        self.pos = 4
+
+    def _take(self, size: int, align: int) -> int:
+        pos = self.pos + -(self.pos - 4) % align
+        if pos + size > len(self.buf):
+            raise MessageError(f'{self.what}: message truncated (byte {pos} + {size} of {len(self.buf)})')
+        self.pos = pos + size
+        return pos
+
+    def u32(self) -> int:
+        return _U32.unpack_from(self.buf, self._take(4, 4))[0]
+
+    def stamp(self) -> SimpleNamespace:
+        sec, nanosec = _STAMP.unpack_from(self.buf, self._take(8, 4))
+        return SimpleNamespace(sec=sec, nanosec=nanosec)
+
+    def string(self) -> str:
+        n = self.u32()
+        if n == 0:
+            raise MessageError(f'{self.what}: string without its terminating NUL')
+        pos = self._take(n, 1)
+        raw = bytes(self.buf[pos:pos + n - 1])
+        try:
+            return raw.decode('utf-8')
+        except UnicodeDecodeError:
+            raise MessageError(f'{self.what}: a string that is not UTF-8') from None
+
+    def strings(self) -> list[str]:
+        n = self.u32()
+        if n > len(self.buf):  # each string takes at least 5 bytes: a count this large is garbage
+            raise MessageError(f'{self.what}: {n} strings cannot fit in {len(self.buf)} bytes')
+        return [self.string() for _ in range(n)]
+
+    def doubles(self, n: int) -> np.ndarray:
+        if n == 0:
+            return np.zeros(0)
+        if 8 * n > len(self.buf):
+            raise MessageError(f'{self.what}: {n} doubles cannot fit in {len(self.buf)} bytes')
+        pos = self._take(8 * n, 8)
+        return np.frombuffer(self.buf, dtype='<f8', count=n, offset=pos).astype(float)
+
+    def double_seq(self) -> np.ndarray:
+        return self.doubles(self.u32())
+
+    def header(self) -> SimpleNamespace:
+        stamp = self.stamp()
+        return SimpleNamespace(stamp=stamp, frame_id=self.string())
+
+
+def read_joint_state(data, what: str = 'joint_states') -> SimpleNamespace:
+    """A sensor_msgs/JointState's header, name, position, velocity, effort (NumPy arrays)."""
+    r = _Reader(data, what)
+    header = r.header()
+    name = r.strings()
+    position = r.double_seq()
+    velocity = r.double_seq()
+    effort = r.double_seq()
+    return SimpleNamespace(header=header, name=name, position=position, velocity=velocity, effort=effort)
+
+
+def _xyz(v) -> SimpleNamespace:
+    return SimpleNamespace(x=v[0], y=v[1], z=v[2])
+
+
+def read_odometry(data, what: str = 'odom') -> SimpleNamespace:
+    """A nav_msgs/Odometry: header, child_frame_id, pose.pose.{position, orientation}, pose.covariance,
+    twist.twist.{linear, angular}, twist.covariance."""
+    r = _Reader(data, what)
+    header = r.header()
+    child = r.string()
+    v = r.doubles(85).tolist()
+    pose = SimpleNamespace(position=_xyz(v[0:3]), orientation=SimpleNamespace(x=v[3], y=v[4], z=v[5], w=v[6]))
+    twist = SimpleNamespace(linear=_xyz(v[43:46]), angular=_xyz(v[46:49]))
+    return SimpleNamespace(header=header, child_frame_id=child,
+                           pose=SimpleNamespace(pose=pose, covariance=v[7:43]),
+                           twist=SimpleNamespace(twist=twist, covariance=v[49:85]))
+
+
+class TrajectoryWriter:
+    """trajectory_msgs/MultiDOFJointTrajectory of one joint, as conversions.trajectory_msg builds it: per point a
+    translation (x, y, 0) with identity rotation, a linear velocity and acceleration (x, y, 0), and the time from
+    the header stamp. The layout of n points is made once (a point's padding depends on where it starts) and
+    kept; the numbers go in with two NumPy index assignments, however many points."""
+
+    def __init__(self, joint_name: str, frame_id: str = WORLD):
+        self.joint_name, self.frame_id = joint_name, frame_id
+        self._layouts: dict[int, tuple] = {}
+
+    def _layout(self, n: int):
+        if n not in self._layouts:
+            t = Template().header(self.frame_id).strings([self.joint_name]).u32(n)
+            for _ in range(n):  # transforms[1], velocities[1], accelerations[1], time_from_start
+                t.u32(1).doubles(7).u32(1).doubles(6).u32(1).doubles(6).stamp()
+            offs = [off for off, kind, _ in t.slots]
+            # Every slot lies at an offset = 4 mod 8 (doubles) or 4 mod 4 (Duration) of the buffer: indices into
+            # float64 / uint32 views of the payload (which starts at byte 4).
+            f8 = np.array([[(o - 4) // 8 + k for o, c in zip(offs[1 + 4 * i:4 + 4 * i], (7, 6, 6)) for k in range(c)]
+                           for i in range(n)], dtype=np.intp).reshape(n, 19)
+            u4 = np.array([[(offs[4 + 4 * i] - 4) // 4 + k for k in (0, 1)] for i in range(n)],
+                          dtype=np.intp).reshape(n, 2)
+            self._layouts[n] = (t, f8, u4)
+        return self._layouts[n]
+
+    def encode(self, stamp_ns: int, offsets_ns, pos, vel, acc) -> bytes:
+        """offsets_ns: each point's time from the stamp (int ns >= 0); pos, vel, acc: (n, 2)."""
+        offsets_ns = np.asarray(offsets_ns, dtype=np.int64)
+        n = len(offsets_ns)
+        t, f8, u4 = self._layout(n)
+        if np.any(offsets_ns < 0):
+            raise ValueError('time_from_start must be >= 0')
+        values = np.zeros((n, 19))
+        values[:, 0:2] = pos
+        values[:, 6] = 1.0            # rotation w: identity (orientation is not part of the task)
+        values[:, 7:9] = vel          # velocities[0].linear
+        values[:, 13:15] = acc        # accelerations[0].linear
+        buf = bytearray(t.buf)
+        _STAMP.pack_into(buf, t.slots[0][0], *_stamp_of(stamp_ns))
+        payload = memoryview(buf)[4:]
+        np.frombuffer(payload[:len(payload) // 8 * 8], dtype='<f8')[f8] = values  # (a writable view of buf)
+        np.frombuffer(payload[:len(payload) // 4 * 4], dtype='<u4')[u4] = np.stack(divmod(offsets_ns, NS), axis=1)
+        return bytes(buf)

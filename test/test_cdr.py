@@ -1,0 +1,196 @@
+"""auvms_sim.cdr against rclpy's own serialization (the reference): the writers give the message that
+auvms_sim.conversions builds from the same numbers (equal once read back by deserialize_message: rclpy leaves
+padding bytes uninitialized, so the bytes themselves differ there); the readers give the fields
+of deserialize_message; truncated or garbled bytes give a MessageError, never another exception."""
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from auvms_sim import cdr
+from auvms_sim import conversions as cv
+
+from geometry_msgs.msg import PoseStamped, Vector3Stamped, WrenchStamped
+from nav_msgs.msg import Odometry
+from rclpy.serialization import deserialize_message, serialize_message
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+
+finite = st.floats(-1e6, 1e6, allow_nan=False)
+stamps = st.integers(0, 2**31 * cv.NS - 1)
+vec3 = st.lists(finite, min_size=3, max_size=3)
+var3 = st.lists(st.floats(0, 10), min_size=3, max_size=3)
+
+
+def same(data: bytes, ref) -> bool:
+    """``data`` is the serialization of message ``ref``: equal fields once read back, and no longer than rclpy's
+    bytes (which may end in a few spare bytes: its size bound pads empty sequences of doubles)."""
+    return len(data) <= len(serialize_message(ref)) and deserialize_message(data, type(ref)) == ref
+
+
+@settings(max_examples=300, deadline=None)
+@given(stamps, st.lists(finite, min_size=5, max_size=5), vec3, var3, var3)
+def test_odometry_bytes_equal_rclpy(ns, q, nu, pv, tv):
+    w = cdr.OdometryWriter()
+    ref = cv.odometry_msg(ns / cv.NS, q, nu, pv, tv)
+    ref.header.stamp = cv.ns_to_stamp(ns)  # exact ns (the float time may round)
+    assert same(w.encode(ns, q, nu, pv, tv), ref)
+
+
+@settings(max_examples=200, deadline=None)
+@given(stamps, st.lists(finite, min_size=5, max_size=5), st.lists(finite, min_size=5, max_size=5),
+       st.lists(finite, min_size=2, max_size=2))
+def test_arm_state_and_commands_equal_rclpy(ns, q, qd, tau):
+    arm = cdr.JointStateWriter(cv.JOINT_NAMES)
+    ref = cv.arm_state_msg(0.0, q, qd, tau)
+    ref.header.stamp = cv.ns_to_stamp(ns)
+    assert same(arm.encode(ns, q[3:5], qd[3:5], tau), ref)
+    for names in (cv.THRUSTER_NAMES, cv.JOINT_NAMES):
+        w = cdr.JointStateWriter(names, positions=False, velocities=False)
+        values = (list(q) * 2)[:len(names)]
+        assert same(w.encode(ns, values), cv.command_msg(ns, names, values))
+
+
+@settings(max_examples=200, deadline=None)
+@given(stamps, st.lists(finite, min_size=2, max_size=2), st.floats(-10, 10), vec3)
+def test_pose_vector_wrench_clock_equal_rclpy(ns, xy, yaw, w3):
+    ref = cv.pose_msg(0.0, xy, yaw)
+    ref.header.stamp = cv.ns_to_stamp(ns)
+    assert same(cdr.PoseWriter().encode(ns, xy, yaw), ref)
+    assert same(cdr.PlanarVectorWriter('vector', cv.WORLD).encode(ns, xy), cv.vector_msg(ns, xy))
+    assert same(cdr.PlanarVectorWriter('wrench', cv.BASE_LINK).encode(ns, w3), cv.wrench_msg(ns, w3))
+    assert cdr.clock_cdr(ns) == serialize_message(Clock(clock=cv.ns_to_stamp(ns)))  # no padding: all bytes
+
+
+def test_templates_refuse_wrong_shapes_and_negative_time():
+    w = cdr.JointStateWriter(cv.JOINT_NAMES)
+    with pytest.raises(ValueError):
+        w.encode(0, [1.0], [0.0, 0.0], [0.0, 0.0])
+    with pytest.raises(ValueError):
+        w.encode(0, [0.0, 0.0])
+    with pytest.raises(cv.MessageError):
+        w.encode(-1, [0.0] * 2, [0.0] * 2, [0.0] * 2)
+
+
+names_st = st.lists(st.text(max_size=12), max_size=6)
+values_st = st.lists(st.floats(allow_nan=True, allow_infinity=True), max_size=6)
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.integers(-2**31, 2**31 - 1), st.integers(0, 2**32 - 1), st.text(max_size=10), names_st,
+       values_st, values_st, values_st)
+def test_read_joint_state_equals_rclpy(sec, nanosec, frame, names, pos, vel, eff):
+    msg = JointState(name=names, position=pos, velocity=vel, effort=eff)
+    msg.header.stamp.sec, msg.header.stamp.nanosec, msg.header.frame_id = sec, nanosec, frame
+    data = serialize_message(msg)
+    got = cdr.read_joint_state(data)
+    ref = deserialize_message(data, JointState)
+    h = ref.header
+    assert (got.header.stamp.sec, got.header.stamp.nanosec, got.header.frame_id) == (sec, nanosec, h.frame_id)
+    assert got.name == list(ref.name)
+    for a, b in ((got.position, ref.position), (got.velocity, ref.velocity), (got.effort, ref.effort)):
+        np.testing.assert_array_equal(a, np.asarray(b, float))
+    # The views feed the conversions' checks exactly like the message objects.
+    for fn in (lambda m: cv.parse_command(m, cv.THRUSTER_NAMES, 'cmd'), cv.joint_state_to_arm):
+        outcomes = []
+        for m in (got, ref):
+            try:
+                outcomes.append(('ok', fn(m)))
+            except cv.MessageError as exc:
+                outcomes.append(('refused', str(exc)))
+        assert outcomes[0][0] == outcomes[1][0] and str(outcomes[0][1]) == str(outcomes[1][1])
+
+
+@settings(max_examples=200, deadline=None)
+@given(stamps, st.lists(st.floats(allow_nan=True, allow_infinity=False), min_size=5, max_size=5),
+       st.lists(st.floats(allow_nan=True), min_size=3, max_size=3), st.text(max_size=8))
+def test_read_odometry_equals_rclpy(ns, q, nu, child):
+    msg = cv.odometry_msg(0.0, q, nu, (1.0, 2.0, 3.0), (4.0, 5.0, 6.0))
+    msg.header.stamp = cv.ns_to_stamp(ns)
+    msg.child_frame_id = child
+    data = serialize_message(msg)
+    got = cdr.read_odometry(data)
+    assert got.child_frame_id == deserialize_message(data, Odometry).child_frame_id and got.header.frame_id == cv.WORLD
+    assert list(got.pose.covariance) == list(msg.pose.covariance)
+    assert list(got.twist.covariance) == list(msg.twist.covariance)
+    outcomes = []
+    for m in (got, msg):
+        try:
+            s, pose, twist = cv.odometry_to_vehicle(m)
+            outcomes.append(('ok', s, pose.tolist(), twist.tolist()))
+        except cv.MessageError as exc:
+            outcomes.append(('refused', str(exc)))
+    assert str(outcomes[0]) == str(outcomes[1])
+
+
+def _samples():
+    js = JointState(name=['joint1', 'joint2'], position=[0.1, 0.2], velocity=[0.3, 0.4], effort=[0.5, 0.6])
+    js.header.frame_id = 'x'
+    return [(serialize_message(js), cdr.read_joint_state),
+            (serialize_message(cv.odometry_msg(1.0, [1, 2, 3, 0, 0], [1, 2, 3])), cdr.read_odometry)]
+
+
+@pytest.mark.parametrize('data,reader', _samples())
+def test_every_truncation_is_a_message_error(data, reader):
+    reader(data)
+    for n in range(len(data)):
+        with pytest.raises(cv.MessageError):
+            reader(data[:n])
+
+
+@settings(max_examples=500, deadline=None)
+@given(st.binary(max_size=200), st.integers(0, 199), st.integers(0, 255))
+def test_garbled_bytes_never_raise_anything_but_message_error(blob, at, byte):
+    for data, reader in _samples():
+        for candidate in (blob, data[:at % len(data)] + bytes([byte]) + data[at % len(data) + 1:],
+                          b'\x00\x01\x00\x00' + blob):
+            try:
+                reader(candidate)
+            except cv.MessageError:
+                pass
+
+
+def test_big_endian_or_foreign_encapsulation_refused():
+    data = bytearray(_samples()[0][0])
+    data[1] = 0  # CDR_BE
+    with pytest.raises(cv.MessageError, match='little-endian'):
+        cdr.read_joint_state(bytes(data))
+
+
+def test_the_loop_types_round_trip_through_rclpy():
+    """Bytes from the writers are what rclpy reads back as the intended messages (types as published)."""
+    ns = 12 * cv.NS + 345
+    o = deserialize_message(cdr.OdometryWriter().encode(ns, [1, 2, 0.5, 0, 0], [0.1, 0.2, 0.3]), Odometry)
+    assert (o.header.stamp.sec, o.header.stamp.nanosec) == (12, 345)
+    assert math.isclose(cv.quaternion_yaw(o.pose.pose.orientation), 0.5)
+    p = deserialize_message(cdr.PoseWriter().encode(ns, [1, 2], 0.25), PoseStamped)
+    assert (p.pose.position.x, p.pose.position.y) == (1.0, 2.0)
+    v = deserialize_message(cdr.PlanarVectorWriter('vector', cv.WORLD).encode(ns, [3, 4]), Vector3Stamped)
+    assert (v.vector.x, v.vector.y, v.vector.z) == (3.0, 4.0, 0.0)
+    w = deserialize_message(cdr.PlanarVectorWriter('wrench', cv.BASE_LINK).encode(ns, [5, 6, 7]), WrenchStamped)
+    assert (w.wrench.force.x, w.wrench.force.y, w.wrench.torque.z) == (5.0, 6.0, 7.0)
+
+
+@settings(max_examples=100, deadline=None)
+@given(stamps, st.lists(st.tuples(st.integers(0, 10 * cv.NS), finite, finite, finite, finite, finite, finite),
+                        min_size=0, max_size=45))
+def test_trajectory_equals_rclpy_and_reads_back(ns, rows):
+    from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+    from auvms_control.trajectory import JOINT_NAME, trajectory_from_cdr
+    rows = sorted(rows)
+    offsets = [r[0] for r in rows]
+    pos, vel, acc = (np.array([r[1 + 2 * k:3 + 2 * k] for r in rows], float).reshape(-1, 2) for k in range(3))
+    w = cdr.TrajectoryWriter(JOINT_NAME)
+    data = w.encode(ns, offsets, pos, vel, acc)
+    assert same(data, cv.trajectory_msg(ns, offsets, pos, vel, acc, JOINT_NAME))
+    assert w.encode(ns, offsets, pos, vel, acc) == data  # the cached layout gives the same bytes again
+    if rows:
+        frame, (times, p, v, a) = trajectory_from_cdr(data)
+        assert frame == cv.WORLD
+        np.testing.assert_allclose(times, (ns + np.array(offsets)) * 1e-9, rtol=0, atol=1e-9)
+        np.testing.assert_array_equal(p, pos)
+        np.testing.assert_array_equal(v, vel)
+        np.testing.assert_array_equal(a, acc)
+    assert deserialize_message(data, MultiDOFJointTrajectory).joint_names == [JOINT_NAME]
