@@ -5,6 +5,7 @@ dispatches, so `auvms --help` stays fast (modules are imported when their subcom
 """
 import argparse
 import importlib
+import os
 import sys
 
 # subcommand -> (module, one-line help)
@@ -43,6 +44,8 @@ def main(argv=None):
     if args.command is None:
         parser.print_help()
         return 2
+    from .rosenv import apply_dds_profile
+    apply_dds_profile(os.environ)  # for the participants of this process (demo's monitor, bench, replay)
     try:
         return int(modules[args.command].run(args) or 0)
     except UserError as exc:

@@ -204,6 +204,7 @@ class ControllerNode(Node):
         self.wire_jt = cdr.JointStateWriter(cv.JOINT_NAMES, positions=False, velocities=False)
         self.wire_wrench = cdr.PlanarVectorWriter('wrench', cv.BASE_LINK)
         self.wire_vector = cdr.PlanarVectorWriter('vector', cv.WORLD)
+        self.wire_vehicle, self.wire_arm = cdr.VehicleReader(), cdr.ArmReader()
         # Raw: rclpy would build ~10 Python objects per point (~2 ms a message, a stall of the loop); the few
         # numbers needed are read from the bytes (trajectory.trajectory_from_cdr).
         self.create_subscription(MultiDOFJointTrajectory, 'trajectory', self._on_trajectory, traj_qos, raw=True)
@@ -272,7 +273,7 @@ class ControllerNode(Node):
 
     def _on_odom(self, data):
         try:
-            odom = cv.odometry_to_vehicle(cdr.read_odometry(data))
+            odom = self.wire_vehicle.read(data)
         except cv.MessageError as exc:
             self.counters['refused_odom'] += 1
             self._warn('odom', f'odom refused: {exc} [{self.counters["refused_odom"]} so far]')
@@ -283,7 +284,7 @@ class ControllerNode(Node):
 
     def _on_joint_states(self, data):
         try:
-            arm = cv.joint_state_to_arm(cdr.read_joint_state(data))
+            arm = self.wire_arm.read(data)
         except cv.MessageError as exc:
             self.counters['refused_joint_states'] += 1
             self._warn('js', f'joint_states refused: {exc} [{self.counters["refused_joint_states"]} so far]')

@@ -18,17 +18,43 @@ DOMAIN_ID_VAR = 'ROS_DOMAIN_ID'
 VALID_DOMAIN_IDS = tuple(range(0, 102)) + tuple(range(215, 233))
 
 
+DDS_PROFILE_VAR = 'FASTRTPS_DEFAULT_PROFILES_FILE'
+
+
+def dds_profile() -> str | None:
+    """The shipped Fast DDS profile (config/fastdds.xml: 20 ms heartbeats), None if it cannot be found."""
+    from auvms_sim.params import config_dir
+    try:
+        path = os.path.join(config_dir(), 'fastdds.xml')
+    except Exception:  # noqa: BLE001 - no config directory: Fast DDS's defaults
+        return None
+    return path if os.path.isfile(path) else None
+
+
+def apply_dds_profile(env) -> None:
+    """Name the shipped Fast DDS profile in ``env`` (a dict or os.environ) unless it names one already (an empty
+    value included: the user's choice of Fast DDS's defaults) or another RMW is chosen."""
+    rmw = env.get('RMW_IMPLEMENTATION', '')
+    if DDS_PROFILE_VAR in env or rmw not in ('', 'rmw_fastrtps_cpp', 'rmw_fastrtps_dynamic_cpp'):
+        return
+    path = dds_profile()
+    if path:
+        env[DDS_PROFILE_VAR] = path
+
+
 def ros_environment(base=None, domain_id=None):
     """Environment (a new dict) for a child ROS process.
 
     base: the environment to start from (default: this process's). The discovery range is forced to
     LOCALHOST unless `base` already sets it to something non-empty (the user's choice wins). domain_id, if
-    given, replaces ROS_DOMAIN_ID. PYTHONUNBUFFERED=1 so a child's prints reach its log at once (and are
+    given, replaces ROS_DOMAIN_ID. The shipped Fast DDS profile unless `base` names one (apply_dds_profile).
+    PYTHONUNBUFFERED=1 so a child's prints reach its log at once (and are
     there when a test dumps them after a failure).
     """
     env = dict(os.environ if base is None else base)
     if not env.get(DISCOVERY_RANGE_VAR):
         env[DISCOVERY_RANGE_VAR] = 'LOCALHOST'
+    apply_dds_profile(env)
     if domain_id is not None:
         domain_id = int(domain_id)
         if domain_id not in VALID_DOMAIN_IDS:

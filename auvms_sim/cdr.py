@@ -27,7 +27,8 @@ from typing import Sequence
 
 import numpy as np
 
-from .conversions import BASE_LINK, NS, WORLD, MessageError
+from .conversions import (BASE_LINK, JOINT_NAMES, NS, WORLD, MessageError, arm_from_fields, command_from_fields,
+                          joint_state_to_arm, odometry_to_vehicle, parse_command, vehicle_from_fields)
 
 HEADER = b'\x00\x01\x00\x00'  # CDR, little-endian, no options
 _U32 = struct.Struct('<I')
@@ -318,3 +319,82 @@ class TrajectoryWriter:
         np.frombuffer(payload[:len(payload) // 8 * 8], dtype='<f8')[f8] = values  # (a writable view of buf)
         np.frombuffer(payload[:len(payload) // 4 * 4], dtype='<u4')[u4] = np.stack(divmod(offsets_ns, NS), axis=1)
         return bytes(buf)
+
+
+# --- fast readers: the layout our own writers send ----------------------------------------------------------------
+
+class _Match:
+    """Recognizes messages laid out exactly like ``template`` (same length, same bytes outside its slots: the
+    shape our writers send) and reads their slots with a few struct/NumPy calls. Anything else (another sender's
+    names or order, rclpy's uninitialized padding) does not match, and the caller reads it in full."""
+
+    def __init__(self, template: Template):
+        self.t = template
+        buf = bytes(template.buf)
+        self.size = len(buf)
+        edges, pos = [], 0
+        for off, kind, n in template.slots:
+            edges.append((pos, off))
+            pos = off + (8 if kind == 'stamp' else 8 * n)
+        edges.append((pos, self.size))
+        self.fixed = [(a, b, buf[a:b]) for a, b in edges if b > a]
+
+    def slots(self, data):
+        """[(sec, nanosec) | float64 array per slot] or None if ``data`` is not of this layout."""
+        if len(data) != self.size:
+            return None
+        for a, b, want in self.fixed:
+            if data[a:b] != want:
+                return None
+        out = []
+        for off, kind, n in self.t.slots:
+            out.append(_STAMP.unpack_from(data, off) if kind == 'stamp'
+                       else np.frombuffer(data, dtype='<f8', count=n, offset=off).astype(float))
+        return out
+
+
+def _stamp(sec_nanosec) -> SimpleNamespace:
+    return SimpleNamespace(sec=sec_nanosec[0], nanosec=sec_nanosec[1])
+
+
+class CommandReader:
+    """conversions.parse_command(read_joint_state(data)) of a command (effort per name), fast for the layout
+    our controller sends (JointStateWriter(names, positions=False, velocities=False)); the same result and the
+    same MessageError for every input (test_cdr.py)."""
+
+    def __init__(self, names: Sequence[str], what: str):
+        self.names, self.what = tuple(names), what
+        self.match = _Match(JointStateWriter(names, positions=False, velocities=False).t)
+
+    def read(self, data) -> tuple[int, np.ndarray]:
+        got = self.match.slots(data)
+        if got is None:
+            return parse_command(read_joint_state(data, self.what), self.names, self.what)
+        return command_from_fields(_stamp(got[0]), got[1], self.what)
+
+
+class ArmReader:
+    """conversions.joint_state_to_arm(read_joint_state(data)), fast for the simulator's joint_states layout."""
+
+    def __init__(self):
+        self.match = _Match(JointStateWriter(JOINT_NAMES).t)
+
+    def read(self, data) -> tuple[int, np.ndarray, np.ndarray]:
+        got = self.match.slots(data)
+        if got is None:
+            return joint_state_to_arm(read_joint_state(data))
+        return arm_from_fields(_stamp(got[0]), got[1], got[2])
+
+
+class VehicleReader:
+    """conversions.odometry_to_vehicle(read_odometry(data)), fast for the simulator's odom layout."""
+
+    def __init__(self):
+        self.match = _Match(OdometryWriter().t)
+
+    def read(self, data) -> tuple[int, np.ndarray, np.ndarray]:
+        got = self.match.slots(data)
+        if got is None:
+            return odometry_to_vehicle(read_odometry(data))
+        v = got[1].tolist()
+        return vehicle_from_fields(_stamp(got[0]), (v[0], v[1]), (v[3], v[4], v[5], v[6]), (v[43], v[44], v[48]))

@@ -78,7 +78,11 @@ def yaw_quaternion(psi: float) -> Quaternion:
 
 def quaternion_yaw(q) -> float:
     """Yaw of a quaternion (any roll/pitch is projected out; planar system)."""
-    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+    return yaw_of(q.x, q.y, q.z, q.w)
+
+
+def yaw_of(x: float, y: float, z: float, w: float) -> float:
+    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 
 def unwrap(angle: float, previous: float | None) -> float:
@@ -177,20 +181,29 @@ def odometry_to_vehicle(msg: Odometry) -> tuple[int, np.ndarray, np.ndarray]:
     (not finite, not a unit quaternion, beyond the MAX_* plausibility bounds, a bad stamp)."""
     p, o = msg.pose.pose.position, msg.pose.pose.orientation
     tw = msg.twist.twist
-    _finite('odom pose', (p.x, p.y, o.x, o.y, o.z, o.w))
-    _finite('odom twist', (tw.linear.x, tw.linear.y, tw.angular.z))
-    if abs(o.x * o.x + o.y * o.y + o.z * o.z + o.w * o.w - 1.0) > 1e-3:
+    return vehicle_from_fields(msg.header.stamp, (p.x, p.y), (o.x, o.y, o.z, o.w),
+                               (tw.linear.x, tw.linear.y, tw.angular.z))
+
+
+def vehicle_from_fields(stamp, xy, quaternion, twist) -> tuple[int, np.ndarray, np.ndarray]:
+    """The checks and result of odometry_to_vehicle, from the fields it reads (stamp: anything with sec and
+    nanosec; quaternion x, y, z, w; twist: linear x, y and angular z). auvms_sim.cdr's fast readers call it too."""
+    ox, oy, oz, ow = quaternion
+    _finite('odom pose', (xy[0], xy[1], ox, oy, oz, ow))
+    _finite('odom twist', twist)
+    if abs(ox * ox + oy * oy + oz * oz + ow * ow - 1.0) > 1e-3:
         raise MessageError('odom orientation is not a unit quaternion')
-    _in_range('odom position', (p.x, p.y), MAX_POSITION)
-    _in_range('odom linear velocity', (tw.linear.x, tw.linear.y), MAX_SPEED)
-    _in_range('odom angular velocity', (tw.angular.z,), MAX_RATE)
-    stamp = stamp_ns(msg.header.stamp)
-    pose = np.array([p.x, p.y, quaternion_yaw(o)])
-    nu = np.array([tw.linear.x, tw.linear.y, tw.angular.z])
-    return stamp, pose, nu
+    _in_range('odom position', xy, MAX_POSITION)
+    _in_range('odom linear velocity', twist[:2], MAX_SPEED)
+    _in_range('odom angular velocity', twist[2:], MAX_RATE)
+    stamp = stamp_ns(stamp)
+    psi = yaw_of(ox, oy, oz, ow)
+    return stamp, np.array([xy[0], xy[1], psi]), np.array(twist, dtype=float)
 
 
 def _by_name(msg_names, values, wanted: Sequence[str], field: str, what: str) -> np.ndarray:
+    """``values`` reordered as ``wanted`` (by the message's names); MessageError for lengths and names (the caller
+    checks the numbers)."""
     if len(values) != len(msg_names):
         raise MessageError(f'{what}: {len(msg_names)} names but {len(values)} {field} values')
     index = {}
@@ -205,18 +218,23 @@ def _by_name(msg_names, values, wanted: Sequence[str], field: str, what: str) ->
     missing = [n for n in wanted if n not in index]
     if missing:
         raise MessageError(f'{what}: missing {", ".join(missing)}')
-    out = np.array([float(values[index[n]]) for n in wanted])
-    _finite(f'{what} {field}', out)
-    return out
+    return np.array([float(values[index[n]]) for n in wanted])
 
 
 def joint_state_to_arm(msg: JointState) -> tuple[int, np.ndarray, np.ndarray]:
     """(stamp ns, [theta1, theta2], [theta1_dot, theta2_dot]) of the arm's JointState (names in any order)."""
     pos = _by_name(msg.name, msg.position, JOINT_NAMES, 'position', 'joint_states')
     vel = _by_name(msg.name, msg.velocity, JOINT_NAMES, 'velocity', 'joint_states')
+    return arm_from_fields(msg.header.stamp, pos, vel)
+
+
+def arm_from_fields(stamp, pos: np.ndarray, vel: np.ndarray) -> tuple[int, np.ndarray, np.ndarray]:
+    """The checks and result of joint_state_to_arm once the values are in JOINT_NAMES order."""
+    _finite('joint_states position', pos)
+    _finite('joint_states velocity', vel)
     _in_range('joint_states position', pos, MAX_JOINT_ANGLE)
     _in_range('joint_states velocity', vel, MAX_RATE)
-    return stamp_ns(msg.header.stamp), pos, vel
+    return stamp_ns(stamp), pos, vel
 
 
 def state_from_messages(vehicle_pose, nu, arm_pos, arm_vel, previous_psi: float | None = None):
@@ -249,8 +267,13 @@ def parse_command(msg: JointState, names: Sequence[str], what: str) -> tuple[int
 
     Only ``effort`` is read; position and velocity may be empty or anything.
     """
-    values = _by_name(msg.name, msg.effort, names, 'effort', what)
-    return stamp_ns(msg.header.stamp), values
+    return command_from_fields(msg.header.stamp, _by_name(msg.name, msg.effort, names, 'effort', what), what)
+
+
+def command_from_fields(stamp, values: np.ndarray, what: str) -> tuple[int, np.ndarray]:
+    """The checks and result of parse_command once the values are in the expected names' order."""
+    _finite(f'{what} effort', values)
+    return stamp_ns(stamp), values
 
 
 # --- trajectory ---------------------------------------------------------------------------------------------------

@@ -200,6 +200,8 @@ class SimulatorNode(Node):
         self.wire_arm = cdr.JointStateWriter(cv.JOINT_NAMES)
         self.wire_pose = cdr.PoseWriter()
         self.wire_thrust = cdr.JointStateWriter(cv.THRUSTER_NAMES, positions=False, velocities=False)
+        self.wire_commands = {'thrusters': cdr.CommandReader(cv.THRUSTER_NAMES, 'cmd/thrusters'),
+                              'joint_torques': cdr.CommandReader(cv.JOINT_NAMES, 'cmd/joint_torques')}
 
         self.counters = {'steps': 0, 'plant_steps': 0, 'refused_commands': 0, 'refused_thrusters': 0,
                          'refused_joint_torques': 0, 'stale_commands': 0, 'future_commands': 0,
@@ -266,7 +268,7 @@ class SimulatorNode(Node):
 
     def _on_command(self, data, key, names, topic):
         try:
-            stamp, values = cv.parse_command(cdr.read_joint_state(data, topic), names, topic)
+            stamp, values = self.wire_commands[key].read(data)
         except cv.MessageError as exc:
             self.counters['refused_commands'] += 1
             self.counters[f'refused_{key}'] += 1

@@ -18,7 +18,7 @@ import tempfile
 
 import pytest
 
-from auvms_control.rosenv import DISCOVERY_RANGE_VAR, DOMAIN_ID_VAR, NodeProcess, ros_environment
+from auvms_control.rosenv import DDS_PROFILE_VAR, DISCOVERY_RANGE_VAR, DOMAIN_ID_VAR, NodeProcess, ros_environment
 
 DOMAIN_POOL = range(1, 102)  # 0 is everybody's default domain: never used by tests
 _domain_lock = None  # open lock file, held for the whole run (released by the OS when we exit)
@@ -49,14 +49,16 @@ def _pick_domain_id():
 def pytest_configure(config):
     domain_id = _pick_domain_id()
     env = ros_environment(domain_id=domain_id)
-    for var in (DISCOVERY_RANGE_VAR, DOMAIN_ID_VAR):  # for rclpy in this process too
-        os.environ[var] = env[var]
+    for var in (DISCOVERY_RANGE_VAR, DOMAIN_ID_VAR, DDS_PROFILE_VAR):  # for rclpy in this process too
+        if var in env:
+            os.environ[var] = env[var]
     config.stash[_DOMAIN_KEY] = domain_id
 
 
 def pytest_report_header(config):
     return (f'{DOMAIN_ID_VAR}={config.stash[_DOMAIN_KEY]} '
-            f'{DISCOVERY_RANGE_VAR}={os.environ[DISCOVERY_RANGE_VAR]}')
+            f'{DISCOVERY_RANGE_VAR}={os.environ[DISCOVERY_RANGE_VAR]} '
+            f'{DDS_PROFILE_VAR}={os.environ.get(DDS_PROFILE_VAR, "(Fast DDS defaults)")}')
 
 
 def pytest_sessionfinish(session, exitstatus):

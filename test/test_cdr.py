@@ -194,3 +194,71 @@ def test_trajectory_equals_rclpy_and_reads_back(ns, rows):
         np.testing.assert_array_equal(v, vel)
         np.testing.assert_array_equal(a, acc)
     assert deserialize_message(data, MultiDOFJointTrajectory).joint_names == [JOINT_NAME]
+
+
+def _outcome(fn, *args):
+    try:
+        return ('ok', repr(fn(*args)))
+    except cv.MessageError as exc:
+        return ('refused', str(exc))
+
+
+any_float = st.floats(allow_nan=True, allow_infinity=True)
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.integers(0, 2**32 - 1), st.lists(any_float, min_size=4, max_size=4),
+       st.booleans())
+def test_command_reader_equals_the_full_path(sec, nanosec, values, ours):
+    """Fast for our controller's layout, the full reader for anything else: same numbers, same refusals."""
+    names = cv.THRUSTER_NAMES
+    if ours:
+        data = bytearray(cdr.JointStateWriter(names, positions=False, velocities=False).encode(0, values))
+        data[4:12] = cdr._STAMP.pack(sec, nanosec)  # any stamp, also nanosec >= 1e9 (refused)
+        data = bytes(data)
+        assert cdr.CommandReader(names, 'cmd').match.slots(data) is not None
+    else:
+        msg = cv.command_msg(0, names, values)
+        msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
+        data = serialize_message(msg)
+    full = lambda d: cv.parse_command(cdr.read_joint_state(d, 'cmd'), names, 'cmd')  # noqa: E731
+    assert _outcome(cdr.CommandReader(names, 'cmd').read, data) == _outcome(full, data)
+
+
+@settings(max_examples=300, deadline=None)
+@given(stamps, st.lists(any_float, min_size=5, max_size=5), st.lists(any_float, min_size=5, max_size=5),
+       st.lists(any_float, min_size=3, max_size=3), st.lists(st.floats(-5, 5), min_size=4, max_size=4))
+def test_state_readers_equal_the_full_path(ns, q, qd, nu, quat):
+    arm = cdr.JointStateWriter(cv.JOINT_NAMES).encode(ns, q[3:5], qd[3:5], [0.0, 0.0])
+    assert cdr.ArmReader().match.slots(arm) is not None
+    full_arm = lambda d: cv.joint_state_to_arm(cdr.read_joint_state(d))  # noqa: E731
+    assert _outcome(cdr.ArmReader().read, arm) == _outcome(full_arm, arm)
+    # Odometry with any quaternion (written raw into the template's slot: also non-unit ones, refused).
+    w = cdr.OdometryWriter()
+    data = bytearray(w.encode(ns, [0.0] * 5, [0.0] * 3))
+    off = w.t.slots[1][0]
+    data[off:off + 8 * 49] = np.array([q[0], q[1], 0.0, *quat, *([0.0] * 36), nu[0], nu[1], 0.0, 0.0, 0.0, nu[2]],
+                                      '<f8').tobytes()
+    data = bytes(data)
+    assert cdr.VehicleReader().match.slots(data) is not None
+    full_odom = lambda d: cv.odometry_to_vehicle(cdr.read_odometry(d))  # noqa: E731
+    assert _outcome(cdr.VehicleReader().read, data) == _outcome(full_odom, data)
+    ref = cv.odometry_msg(0.0, [q[0], q[1], 0.3, 0, 0], [1.0, 2.0, 3.0])
+    ref.header.stamp = cv.ns_to_stamp(ns)
+    rdata = serialize_message(ref)  # rclpy's bytes: the full path
+    assert _outcome(cdr.VehicleReader().read, rdata) == _outcome(cv.odometry_to_vehicle, ref)
+
+
+def test_fast_readers_fall_back_on_other_layouts():
+    """Names in another order, an extra field, a frame id: not the fast layout, still read right."""
+    msg = JointState(name=['joint2', 'joint1'], position=[2.0, 1.0], velocity=[0.2, 0.1], effort=[0.0, 0.0])
+    msg.header.stamp.sec = 3
+    data = serialize_message(msg)
+    assert cdr.ArmReader().match.slots(data) is None
+    stamp, pos, vel = cdr.ArmReader().read(data)
+    assert stamp == 3 * cv.NS and pos.tolist() == [1.0, 2.0] and vel.tolist() == [0.1, 0.2]
+    cmd = JointState(name=list(cv.JOINT_NAMES), position=[9.0, 9.0], effort=[0.5, -0.5])
+    stamp, eff = cdr.CommandReader(cv.JOINT_NAMES, 'cmd/joint_torques').read(serialize_message(cmd))
+    assert stamp == 0 and eff.tolist() == [0.5, -0.5]
+    with pytest.raises(cv.MessageError, match='unknown name'):
+        cdr.CommandReader(cv.THRUSTER_NAMES, 'cmd').read(serialize_message(cmd))

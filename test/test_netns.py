@@ -269,8 +269,8 @@ def _env(ros_env, peer, profile=None):
     env = dict(ros_env)
     env.update({'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST', 'ROS_STATIC_PEERS': peer,
                 'FASTDDS_BUILTIN_TRANSPORTS': 'UDPv4'})  # no shared memory: every byte takes the path
-    if profile:
-        env['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(profile)
+    # No profile: Fast DDS's own defaults (the empty value keeps the shipped config/fastdds.xml out too).
+    env['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(profile) if profile else ''
     return env
 
 

@@ -85,9 +85,17 @@ def test_message_passes_between_two_node_processes(spawn, ros_domain_id):
 
 
 def test_ros_environment_forces_localhost_and_domain():
+    from auvms_control.rosenv import dds_profile
     env = ros_environment({'PATH': '/bin'}, domain_id=42)
+    profile = dds_profile()
+    assert profile and profile.endswith('fastdds.xml') and os.path.isfile(profile)
     assert env == {'PATH': '/bin', 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST', 'ROS_DOMAIN_ID': '42',
-                   'PYTHONUNBUFFERED': '1'}
+                   'PYTHONUNBUFFERED': '1', 'FASTRTPS_DEFAULT_PROFILES_FILE': profile}
+    # The user's own profile (or an empty value: Fast DDS's defaults), or another RMW: left alone.
+    for base in ({'FASTRTPS_DEFAULT_PROFILES_FILE': ''}, {'FASTRTPS_DEFAULT_PROFILES_FILE': '/x.xml'},
+                 {'RMW_IMPLEMENTATION': 'rmw_cyclonedds_cpp'}):
+        assert ros_environment(base).get('FASTRTPS_DEFAULT_PROFILES_FILE') == base.get(
+            'FASTRTPS_DEFAULT_PROFILES_FILE')
     # The user's explicit range wins; an empty one counts as unset; no domain id: left as it was.
     base = {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET', 'ROS_DOMAIN_ID': '7'}
     assert ros_environment(base)['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'SUBNET'
