@@ -28,6 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from auvms_sim.cdr import TrajectoryWriter
 from auvms_sim.params import (ParamError, _b, _f, _s, _v, from_dict, load_yaml, register, to_dict)
 
 
@@ -467,6 +468,7 @@ def sampler_from_msg(msg) -> PointSampler:
 # it, a 4-byte encapsulation header, then every primitive aligned to its size counted from the end of it.
 
 _U32, _TIME = struct.Struct('<I').unpack_from, struct.Struct('<iI').unpack_from
+_FAST_LAYOUT = TrajectoryWriter(JOINT_NAME)
 _XY = struct.Struct('<2d').unpack_from  # the first two doubles of a Vector3 (translation, linear)
 _TRANSFORM, _TWIST = 56, 48             # bytes: 7 and 6 doubles, so records follow each other unpadded
 
@@ -496,6 +498,10 @@ def trajectory_from_cdr(data):
     """(header.frame_id, points_from_msg's (times, pos, vel, acc)) of a serialized MultiDOFJointTrajectory (the
     bytes a raw subscription delivers): the same numbers without building the message. ValueError if it is
     malformed or truncated."""
+    fast = _FAST_LAYOUT.read(data)  # the trajectory node's own layout: read in a few NumPy operations
+    if fast is not None:
+        stamp_ns, offsets_ns, pos, vel, acc = fast
+        return _FAST_LAYOUT.frame_id, ((stamp_ns + offsets_ns) * 1e-9, pos, vel, acc)
     buf = memoryview(data)
     if len(buf) < 4 or bytes(buf[:2]) != b'\x00\x01':
         raise ValueError('not a little-endian CDR message')

@@ -298,14 +298,42 @@ class TrajectoryWriter:
                            for i in range(n)], dtype=np.intp).reshape(n, 19)
             u4 = np.array([[(offs[4 + 4 * i] - 4) // 4 + k for k in (0, 1)] for i in range(n)],
                           dtype=np.intp).reshape(n, 2)
-            self._layouts[n] = (t, f8, u4)
+            # The bytes outside the slots (counts, names, zero padding): what a message of this layout must hold.
+            fixed = np.ones(len(t.buf), dtype=bool)
+            for off, kind, k in t.slots:
+                fixed[off:off + (8 if kind == 'stamp' else 8 * k)] = False
+            const = np.nonzero(fixed)[0]
+            self._layouts[n] = (t, f8, u4, const, np.frombuffer(bytes(t.buf), dtype=np.uint8)[const])
         return self._layouts[n]
+
+    def read(self, data):
+        """(stamp ns, time from stamp ns (n,), pos, vel, acc (n, 2)) of a message of exactly the layout this
+        writer sends (any n), else None: the caller parses it in full (auvms_control.trajectory)."""
+        head = Template().header(self.frame_id).strings([self.joint_name])
+        at = len(head.buf) + (-(len(head.buf) - 4) % 4)  # the points count
+        if len(data) < at + 4:
+            return None
+        (n,) = _U32.unpack_from(data, at)
+        if n > len(data) // 172:  # a point takes at least 172 bytes: a count this large cannot be of this layout
+            return None
+        t, f8, u4, const, want = self._layout(n)
+        raw = np.frombuffer(data, dtype=np.uint8)
+        if len(raw) != len(t.buf) or not np.array_equal(raw[const], want):
+            return None
+        payload = raw[4:]
+        values = payload[:len(payload) // 8 * 8].view('<f8')[f8]
+        words = payload[:len(payload) // 4 * 4]
+        d_sec = words.view('<i4')[u4[:, 0]].astype(np.int64)  # Duration: int32 sec, uint32 nanosec
+        d_nanosec = words.view('<u4')[u4[:, 1]].astype(np.int64)
+        (sec, nanosec) = _STAMP.unpack_from(data, t.slots[0][0])
+        return (sec * NS + nanosec, d_sec * NS + d_nanosec, values[:, 0:2].copy(), values[:, 7:9].copy(),
+                values[:, 13:15].copy())
 
     def encode(self, stamp_ns: int, offsets_ns, pos, vel, acc) -> bytes:
         """offsets_ns: each point's time from the stamp (int ns >= 0); pos, vel, acc: (n, 2)."""
         offsets_ns = np.asarray(offsets_ns, dtype=np.int64)
         n = len(offsets_ns)
-        t, f8, u4 = self._layout(n)
+        t, f8, u4, _, _ = self._layout(n)
         if np.any(offsets_ns < 0):
             raise ValueError('time_from_start must be >= 0')
         values = np.zeros((n, 19))

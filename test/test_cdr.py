@@ -262,3 +262,37 @@ def test_fast_readers_fall_back_on_other_layouts():
     assert stamp == 0 and eff.tolist() == [0.5, -0.5]
     with pytest.raises(cv.MessageError, match='unknown name'):
         cdr.CommandReader(cv.THRUSTER_NAMES, 'cmd').read(serialize_message(cmd))
+
+
+@settings(max_examples=150, deadline=None)
+@given(stamps, st.lists(st.tuples(st.integers(0, 10 * cv.NS), any_float, any_float, any_float), max_size=45),
+       st.integers(-2**31, 2**31 - 1), st.booleans())
+def test_trajectory_fast_read_equals_the_full_parse(ns, rows, dsec, rclpy_bytes):
+    """The controller's fast path for the trajectory node's layout gives what the general parser gives (also for
+    rclpy's bytes, which take the general path, and for a negative Duration written into the layout)."""
+    from auvms_control import trajectory as tj
+    rows = sorted(rows, key=lambda r: r[0])
+    offsets = [r[0] for r in rows]
+    pos = np.array([r[1:3] for r in rows], float).reshape(-1, 2)
+    vel = np.array([r[2:4] for r in rows], float).reshape(-1, 2)
+    acc = np.array([r[1:4:2] for r in rows], float).reshape(-1, 2)
+    w = cdr.TrajectoryWriter(tj.JOINT_NAME)
+    if rclpy_bytes:
+        data = serialize_message(cv.trajectory_msg(ns, offsets, pos, vel, acc, tj.JOINT_NAME))
+    else:
+        data = bytearray(w.encode(ns, offsets, pos, vel, acc))
+        if rows:  # a foreign sender's negative time_from_start in the first point
+            off = w._layout(len(rows))[0].slots[4][0]
+            data[off:off + 4] = dsec.to_bytes(4, 'little', signed=True)
+        data = bytes(data)
+        assert w.read(data) is not None
+    fast = tj.trajectory_from_cdr(data)
+    original = tj._FAST_LAYOUT
+    try:
+        tj._FAST_LAYOUT = type('NoMatch', (), {'read': staticmethod(lambda d: None), 'frame_id': cv.WORLD})()
+        full = tj.trajectory_from_cdr(data)
+    finally:
+        tj._FAST_LAYOUT = original
+    assert fast[0] == full[0]
+    for a, b in zip(fast[1], full[1]):
+        np.testing.assert_array_equal(a, b)

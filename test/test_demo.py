@@ -7,6 +7,7 @@ round-off and the trajectory's interpolation between streamed points, far below 
 """
 import json
 import os
+import re
 import signal
 import sys
 from pathlib import Path
@@ -100,8 +101,9 @@ def test_demo_interrupted_stops_every_node_and_writes_what_it_has(spawn, tmp_pat
     out = tmp_path / 'demo'
     # 60 s of sim: it is interrupted at 10 %, long before the end, even if this test sees the progress late.
     proc = _demo(spawn, out, '--duration', 60, name='demo')
-    # Running: the progress reached 10 % (non-terminal progress prints every 10 %).
-    assert wait_for(lambda: '(10 %)' in proc.output()[1] or not proc.running(), 180), proc.output()[1][-2000:]
+    # Running: the progress reached 10 % (non-terminal progress prints about every 10 %: "(11 %)" may come first).
+    assert wait_for(lambda: re.search(r'\(\d+ %\)', proc.output()[1]) or not proc.running(), 180), \
+        proc.output()[1][-2000:]
     assert proc.running()
     assert _processes_using(out), 'the nodes should be running'
     os.kill(proc.pid, signal.SIGINT)

@@ -48,6 +48,7 @@ at every level graceful: every process alive, state finite, no traceback, nothin
 Needs root, `ip netns`, `nft` and /dev/net/tun; skipped with the reason otherwise. Deselect with -m "not netns".
 """
 import json
+import math
 import os
 import re
 import shutil
@@ -378,6 +379,7 @@ def test_two_hosts_over_a_lossy_delayed_link(hosts, spawn, ros_env, tmp_path, dd
         assert w.sum() > 100, (kind, value, w.sum())
         seen_in, dropped_in, seen_out, dropped_out = counts
         rows.append({'kind': kind, 'value': value, 'dropped': (dropped_in + dropped_out) / max(1, seen_in + seen_out),
+                     'packets': seen_in + seen_out,
                      'answered': float(answered[w].mean()),
                      'latency_ms': float(np.median([latency[s] for s in S['t_ns'][w] if s in latency] or [np.nan])),
                      'max_mm': float(en[w].max() * 1e3), 'rms_mm': float(np.sqrt(np.mean(en[w] ** 2)) * 1e3)})
@@ -397,8 +399,11 @@ def test_two_hosts_over_a_lossy_delayed_link(hosts, spawn, ros_env, tmp_path, dd
     print(f'within 1 cm up to loss {kept("loss")}, delay {kept("delay")} ms; simulator: {c["stale_commands"]} stale '
           f'commands refused, {c["command_timeouts"]} command timeouts')
     for r in rows:
-        # The loss injected is the loss asked for (binomial, a few thousand packets a level: within 2 %).
-        assert abs(r['dropped'] - (r['value'] if r['kind'] == 'loss' else 0.0)) < 0.02, r
+        # The loss injected is the loss asked for: binomial, within 4 standard deviations (a level where the loop
+        # has collapsed carries only a thousand packets or so), and never off by more than 2 % on a busy link.
+        p = r['value'] if r['kind'] == 'loss' else 0.0
+        tolerance = max(0.02, 4.0 * math.sqrt(p * (1.0 - p) / max(1, r['packets'])))
+        assert abs(r['dropped'] - p) < tolerance, r
     if loss_kept is not None:
         assert kept('loss') is not None and kept('loss') >= loss_kept, rows
     else:
