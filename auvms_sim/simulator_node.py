@@ -215,6 +215,7 @@ class SimulatorNode(Node):
         self.next_due = {'clock': 0.0, 'pose': 0.0, 'truth': 0.0, 'markers': 0.0}  # sim s (_due)
         self.wall_end = None  # wall time the duration was reached
         self._observers_due = False  # the current state's observer topics are still to be published
+        self._resending = False      # a lockstep re-send: every topic goes out (_due)
         self.wall_start = None
         self.sim_start = 0.0
 
@@ -302,6 +303,10 @@ class SimulatorNode(Node):
             self.get_logger().info(f'{topic}: commands again')
         if self.cfg.node.mode == 'lockstep':
             self._lockstep_try_advance()
+        elif self._observers_due and all(c is not None and c[0] == self.stamp for c in self.cmd.values()):
+            # Free run: the state is answered; its observer topics go out now, in the idle rest of the period,
+            # not while the next state's answer is being computed (their readers would compete for the CPU).
+            self._publish_observers()
 
     # --- stepping -------------------------------------------------------------------------------------------
     def _lockstep_try_advance(self):
@@ -358,7 +363,13 @@ class SimulatorNode(Node):
             if self.counters['steps'] > 0:
                 self._warn('lockstep', f'no command for the state at t = {self.plant.t:.3f} s within '
                                        f'{self.cfg.node.lockstep_timeout:g} s: sent again', every=5.0)
-            self._publish_state()
+            # Every topic again, whatever its period: a node that joined late (a trajectory node waiting for its
+            # first /clock or pose) must get them while the loop waits.
+            self._resending = True
+            try:
+                self._publish_state()
+            finally:
+                self._resending = False
 
     def _real_time_factor(self) -> float:
         if self.wall_start is None:
@@ -371,8 +382,9 @@ class SimulatorNode(Node):
     def _publish_state(self):
         """The measured state first (what the controller waits for), then /clock, then the observers' topics
         (end-effector pose, ground truth, markers): at once in lockstep (the controller computes meanwhile), in
-        free run at the next tick before the advance, so that this state's commands reach an idle simulator
-        (their latency is then the controller's and the transport's, not the cost of these messages)."""
+        free run once both commands answering this state are in (at the next tick before the advance at the
+        latest), so that this state's commands reach an idle simulator (their latency is then the controller's and
+        the transport's, not the cost of these messages)."""
         m, s = self.measurement, self.plant.state
         ns = self.stamp
         self.latency.sent(ns)
@@ -404,7 +416,9 @@ class SimulatorNode(Node):
 
     def _due(self, key: str, period: float, t: float) -> bool:
         """Whether the topic group ``key``, sent every ``period`` sim s (0: every state), is due at ``t``; the final
-        state of a run is always sent."""
+        state of a run, and a lockstep re-send, always go out on every topic."""
+        if self._resending:
+            return True  # (off the schedule: the grid stays where it is)
         if period <= 0 or self.finished or t >= self.next_due[key] - 1e-9:
             self.next_due[key] = t + period
             return True

@@ -452,3 +452,58 @@ def test_launch_file_names_existing_executables_and_parameter_files():
     assert executables <= set(nodes), executables - set(nodes)
     assert files and all((REPO / 'config' / f).is_file() for f in files), files
     assert re.search(r"get_package_share_directory\(\s*'auvms'\s*\)", text)
+
+
+@pytest.mark.ros
+def test_observer_topics_at_their_own_periods(ros_env, tmp_path):
+    """clock_period, pose_period, ground_truth_period (simulator) and observers_period (controller) thin out the
+    topics only observers read, on the sim-time grid; the loop's own topics keep every period, and the run's final
+    state comes on every topic."""
+    from auvms_sim.bag import BagReader
+    period, _ = _period_ns()
+    every, duration = 0.1, 3.0
+    bag = tmp_path / 'thin.mcap'
+    sim = {'duration': duration, 'mode': 'lockstep', 'clock_period': every, 'pose_period': every,
+           'ground_truth_period': every}
+    with Launcher(None, NS, ('simulator', 'controller', 'trajectory', 'recorder'),
+                  overrides={'simulator': sim, 'controller': {'observers_period': every},
+                             'recorder': {'output': str(bag)}},
+                  env=ros_env, log_dir=str(tmp_path / 'logs')) as launcher:
+        # The recorder knows every topic before the loop can start (the lockstep simulator waits for its first
+        # commands, and the controller for the trajectory node, started last).
+        log = tmp_path / 'logs' / 'recorder.err'
+
+        def recording(*names):
+            return wait_for(lambda: log.exists() and all(f'recording {NS}/{n} ' in log.read_text() for n in names),
+                            60)
+        launcher.start(['recorder', 'simulator'])
+        assert recording('odom', 'end_effector/pose', 'ground_truth/odom', 'ground_truth/thrusters')
+        launcher.start(['controller'])
+        assert recording('cmd/thrusters', 'controller/tracking_error', 'controller/body_wrench')
+        launcher.start(['trajectory'])
+        result = launcher.supervise(timeout=120)
+    assert result.code == 0, result.describe()
+    reader = BagReader(bag)
+    stamps = {}
+    for m, d in reader.decoded_messages():
+        s = d.clock if m.topic == '/clock' else getattr(d, 'header', None)
+        if s is None:
+            continue
+        s = getattr(s, 'stamp', s)
+        stamps.setdefault(m.topic, set()).add(s.sec * 10**9 + s.nanosec)
+    end = int(round(duration * 1e9))
+    grid = int(round(every * 1e9))
+    # A state re-sent after lockstep_timeout goes out on every topic (off the grid): at most that many extra stamps.
+    waits = int(re.search(r'lockstep_waits=(\d+)', (tmp_path / 'logs' / 'simulator.err').read_text()).group(1))
+    late = end - 2 * 10**9  # (the last 2 s: /clock is not waited for above)
+    for topic in ('/clock', f'{NS}/end_effector/pose', f'{NS}/ground_truth/odom', f'{NS}/ground_truth/joint_states',
+                  f'{NS}/ground_truth/thrusters', f'{NS}/controller/tracking_error', f'{NS}/controller/body_wrench'):
+        got = {s for s in stamps[topic] if s >= late}
+        # (the controller's answer to the final state may or may not beat its stop)
+        final = {end} if '/controller/' not in topic else got & {end}
+        want = set(range(late, end, grid)) | final
+        assert want <= got and len(got - want) <= waits, (topic, sorted(got - want)[:5], sorted(want - got)[:5])
+    for topic in (f'{NS}/odom', f'{NS}/joint_states', f'{NS}/cmd/thrusters'):
+        got = {s for s in stamps[topic] if s >= late}
+        final = {end} if '/cmd/' not in topic else got & {end}
+        assert got == set(range(late, end, period)) | final, topic
