@@ -1,7 +1,8 @@
 """`auvms bench`: the speed figures of SPEC §8, measured in one run and printed as a table.
 
     auvms bench [--json FILE] [--only NAME ...] [--duration S] [--lockstep-duration S] [--latency-duration S]
-                [--recorder-seconds S] [--recorder-max-rate N] [--ground-truth-period S] [--domain-id N]
+                [--recorder-seconds S] [--recorder-max-rate N] [--thin-period S] [--ground-truth-period S]
+                [--domain-id N]
 
 * core_rtf: plant (1 kHz) + controller (its default rate) in closed loop without ROS, as a real-time factor
   (the desired motion sampled up front, as ``auvms evaluate`` does); with the cost of one plant step and of one
@@ -9,7 +10,9 @@
 * ros_lockstep_rtf: simulator, controller, trajectory and recorder as processes (the launcher), lockstep at
   100 Hz control; sim time / wall time from the first advance to the end (start-up excluded), as the simulator
   reports it on /diagnostics. With ``lockstep_cpu_us_per_period``: the CPU time each node process used per
-  control period (Linux /proc), which bounds the factor on a machine with few cores.
+  control period (Linux /proc), which bounds the factor on a machine with few cores. Then the same with the
+  topics only observers read (/clock, end_effector/pose, ground_truth/*, controller/*) every ``--thin-period``
+  sim s (``ros_lockstep_thin_rtf``): what every message's wake-up of its readers costs.
 * pingpong_rtt_us: median rclpy round trip between two processes (std_msgs/Header, raw echo, the nodes'
   executor): the floor one lockstep period cannot beat (a period is one state -> command round trip), and
   ``lockstep_period_over_rtt``, the wall time per lockstep period divided by it.
@@ -230,11 +233,11 @@ def bench_pingpong(ros: RosSide, env: dict, n: int = 1000) -> dict:
 # --- ROS loop runs ---------------------------------------------------------------------------------------------------
 
 def _run_nodes(ros: RosSide, env: dict, log_dir: str, mode: str, duration: float, rate: float | None,
-               timeout: float, simulator: dict | None = None) -> dict:
+               timeout: float, simulator: dict | None = None, controller: dict | None = None) -> dict:
     """Simulator, controller, trajectory and recorder via the launcher until the simulator ends; the simulator's
     last /diagnostics status (real_time_factor, steps, latency_*), the recorder's, and the CPU µs each node
     process used per control period (between the first and the last simulator status of the run: start-up is
-    not counted). ``simulator``: more simulator parameters."""
+    not counted). ``simulator``, ``controller``: more parameters of those nodes."""
     from . import launch
     os.makedirs(log_dir, exist_ok=True)
     overrides = {
@@ -242,7 +245,7 @@ def _run_nodes(ros: RosSide, env: dict, log_dir: str, mode: str, duration: float
         # simulator ~0.5 ms, a latency outlier (the figures come with its final status anyway).
         'simulator': {'duration': float(duration), 'mode': mode, **({'diagnostics_period': 0.25} if mode == 'lockstep'
                                                                    else {}), **(simulator or {})},
-        'controller': {'wait_for_trajectory': mode == 'lockstep'},
+        'controller': {'wait_for_trajectory': mode == 'lockstep', **(controller or {})},
         'recorder': {'output': os.path.join(log_dir, 'bench.mcap'), 'diagnostics_period': 0.25},
     }
     common = {} if rate is None else {'controller.rate': float(rate)}
@@ -282,10 +285,18 @@ def _float(d: dict, key: str):
     return v if math.isfinite(v) else None
 
 
+def thin_observers(period: float) -> tuple[dict, dict]:
+    """(simulator, controller) parameters that send the topics only observers read every ``period`` sim s:
+    /clock, end_effector/pose, ground_truth/*, controller/* (the loop's own topics keep every period)."""
+    return ({'clock_period': period, 'pose_period': period, 'ground_truth_period': period},
+            {'observers_period': period})
+
+
 def bench_lockstep(ros: RosSide, env: dict, log_dir: str, duration: float = 30.0,
-                   rate: float = LOCKSTEP_RATE, simulator: dict | None = None) -> dict:
-    r = _run_nodes(ros, env, os.path.join(log_dir, 'lockstep'), 'lockstep', duration, rate,
-                   timeout=120.0 + 2.0 * duration, simulator=simulator)
+                   rate: float = LOCKSTEP_RATE, simulator: dict | None = None, controller: dict | None = None,
+                   name: str = 'lockstep') -> dict:
+    r = _run_nodes(ros, env, os.path.join(log_dir, name), 'lockstep', duration, rate,
+                   timeout=120.0 + 2.0 * duration, simulator=simulator, controller=controller)
     sim = r['simulator']
     rtf = _float(sim, 'real_time_factor')
     out = {'ros_lockstep_rtf': rtf, 'lockstep_rate_hz': rate,
@@ -444,13 +455,16 @@ def add_arguments(parser) -> None:
     parser.add_argument('--json', metavar='FILE', help='write the figures to FILE as JSON')
     parser.add_argument('--only', nargs='+', choices=FIGURES, help='measure only these figures')
     parser.add_argument('--duration', type=float, default=20.0, help='sim s of the core closed loop')
-    parser.add_argument('--lockstep-duration', type=float, default=30.0, help='sim s of the ROS lockstep run')
+    parser.add_argument('--lockstep-duration', type=float, default=60.0, help='sim s of each ROS lockstep run')
     parser.add_argument('--latency-duration', type=float, default=8.0,
                         help='sim s (= wall s) of the free-run latency run')
     parser.add_argument('--pingpong-samples', type=int, default=1000, help='round trips')
     parser.add_argument('--recorder-seconds', type=float, default=2.0, help='s of load at each rate')
     parser.add_argument('--recorder-max-rate', type=float, default=RECORDER_RATES[-1],
                         help='highest load rate tried, msgs/s')
+    parser.add_argument('--thin-period', type=float, default=0.1, metavar='S',
+                        help='a second lockstep run with /clock, end_effector/pose, ground_truth/* and controller/* '
+                             'every S sim s (default 0.1; 0 = no such run)')
     parser.add_argument('--ground-truth-period', type=float, default=None, metavar='S',
                         help="the simulator's ground_truth_period in both ROS runs (default: its own, 0 = every "
                              'state)')
@@ -486,6 +500,14 @@ def run(args) -> int:
                 res.update(bench_lockstep(ros, env, log_dir, args.lockstep_duration, simulator=sim_params))
                 if res.get('lockstep_period_us') and res.get('pingpong_rtt_us'):
                     res['lockstep_period_over_rtt'] = res['lockstep_period_us'] / res['pingpong_rtt_us']
+                if args.thin_period > 0:
+                    print(f'bench: ROS lockstep, observer topics every {args.thin_period:g} s ...', file=sys.stderr)
+                    thin_sim, thin_ctrl = thin_observers(args.thin_period)
+                    thin = bench_lockstep(ros, env, log_dir, args.lockstep_duration,
+                                          simulator={**sim_params, **thin_sim}, controller=thin_ctrl, name='thin')
+                    res['thin_period_s'] = args.thin_period
+                    res.update({k.replace('lockstep', 'thin', 1).replace('ros_thin_rtf', 'ros_lockstep_thin_rtf'): v
+                                for k, v in thin.items()})
             if 'latency_us' in wanted:
                 print(f'bench: free-run latency, {args.latency_duration:g} s ...', file=sys.stderr)
                 res.update(bench_latency(ros, env, log_dir, args.latency_duration, simulator=sim_params))
@@ -544,6 +566,14 @@ def format_table(res: dict) -> str:
         if 'lockstep_recorded_odom_fraction' in res:
             row('  lockstep_recorded_odom_fraction', res['lockstep_recorded_odom_fraction'],
                 'of the states in the bag (its start-up included)', digits=3)
+    if 'ros_lockstep_thin_rtf' in res:
+        row('ros_lockstep_thin_rtf', res['ros_lockstep_thin_rtf'],
+            f'x real time, observer topics every {res["thin_period_s"]:g} s', key='ros_lockstep_rtf')
+        row('  thin_period_us', res.get('thin_period_us'), 'µs wall per control period', digits=0)
+        cpu = res.get('thin_cpu_us_per_period')
+        if cpu:
+            row('  thin_cpu_us_per_period', cpu['total'], 'µs CPU per period: ' + ', '.join(
+                f'{k} {v:.0f}' for k, v in cpu.items() if k != 'total'), digits=0)
     if 'pingpong_rtt_us' in res:
         row('pingpong_rtt_us', res['pingpong_rtt_us'], 'µs median rclpy round trip (the floor)', digits=0)
         row('  pingpong_p99_us', res.get('pingpong_p99_us'), 'µs', digits=0)

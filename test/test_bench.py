@@ -20,7 +20,7 @@ def _positive(x):
 def test_bench_reports_every_figure(tmp_path, ros_env):
     out = tmp_path / 'bench.json'
     argv = [sys.executable, '-m', 'auvms_control.cli', 'bench', '--json', str(out), '--duration', '1',
-            '--lockstep-duration', '10', '--latency-duration', '3', '--pingpong-samples', '50',
+            '--lockstep-duration', '40', '--latency-duration', '3', '--pingpong-samples', '50',
             '--recorder-seconds', '0.3', '--recorder-max-rate', '1400']
     proc = subprocess.run(argv, env=ros_env, capture_output=True, text=True, timeout=230)
     assert proc.returncode == 0, proc.stderr[-3000:]
@@ -28,7 +28,7 @@ def test_bench_reports_every_figure(tmp_path, ros_env):
 
     for key in ('core_rtf', 'plant_step_us', 'controller_step_us', 'ros_lockstep_rtf', 'lockstep_period_us',
                 'pingpong_rtt_us', 'pingpong_p99_us', 'lockstep_period_over_rtt', 'recorder_msgs_per_s',
-                'lockstep_round_trip_median_us', 'free_run_rtf'):
+                'lockstep_round_trip_median_us', 'free_run_rtf', 'ros_lockstep_thin_rtf', 'thin_period_us'):
         assert _positive(res.get(key)), (key, res.get(key))
     assert res['controller_rate_hz'] == 200.0 and res['lockstep_rate_hz'] == 100.0
     # the lockstep period is the wall time of one control period at the measured factor
@@ -39,7 +39,8 @@ def test_bench_reports_every_figure(tmp_path, ros_env):
     assert _positive(lat['median']) and _positive(lat['p99']) and lat['median'] <= lat['p99'] <= lat['max']
     assert isinstance(lat['samples'], int) and lat['samples'] >= 100  # 3 s at 200 Hz, start-up aside
 
-    for key in ('lockstep_cpu_us_per_period', 'free_run_cpu_us_per_period'):
+    assert res['thin_period_s'] == 0.1 and res['thin_period_us'] == pytest.approx(1e4 / res['ros_lockstep_thin_rtf'])
+    for key in ('lockstep_cpu_us_per_period', 'thin_cpu_us_per_period', 'free_run_cpu_us_per_period'):
         cpu = res[key]
         assert set(cpu) == {'simulator', 'controller', 'trajectory', 'recorder', 'total'}, key
         # /proc counts CPU in 10 ms ticks: a node that did little over a short run can read 0, never less
@@ -54,8 +55,8 @@ def test_bench_reports_every_figure(tmp_path, ros_env):
     assert not [k for k in res if k.endswith('_error')]
 
     # the printed table has a row for each figure
-    for name in ('core_rtf', 'ros_lockstep_rtf', 'pingpong_rtt_us', 'latency_us median', 'latency_us p99',
-                 'recorder_msgs_per_s'):
+    for name in ('core_rtf', 'ros_lockstep_rtf', 'ros_lockstep_thin_rtf', 'pingpong_rtt_us', 'latency_us median',
+                 'latency_us p99', 'recorder_msgs_per_s'):
         assert name in proc.stdout
     assert proc.stdout.strip() == format_table(res).strip()
 
