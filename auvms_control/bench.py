@@ -285,6 +285,17 @@ def _float(d: dict, key: str):
     return v if math.isfinite(v) else None
 
 
+def _bag_count(path: str, topic: str) -> int | None:
+    """Messages of ``topic`` in the bag the run's recorder wrote (its own figure, not a /diagnostics status that
+    may be older than its end); None if it cannot be read."""
+    from auvms_sim.bag import BagError, BagReader
+    try:
+        info = BagReader(path).topics.get(topic)
+    except (BagError, OSError):
+        return None
+    return None if info is None else info.count
+
+
 def thin_observers(period: float) -> tuple[dict, dict]:
     """(simulator, controller) parameters that send the topics only observers read every ``period`` sim s:
     /clock, end_effector/pose, ground_truth/*, controller/* (the loop's own topics keep every period)."""
@@ -306,7 +317,7 @@ def bench_lockstep(ros: RosSide, env: dict, log_dir: str, duration: float = 30.0
            'lockstep_round_trip_p99_us': _float(sim, 'latency_p99_us'),
            'lockstep_cpu_us_per_period': r['cpu']}
     steps = _float(sim, 'steps')
-    odom = _float(r['recorder'], f'{NAMESPACE}/odom')
+    odom = _bag_count(os.path.join(log_dir, name, 'bench.mcap'), f'{NAMESPACE}/odom')
     if steps is not None and odom is not None:
         out['lockstep_recorded_odom_fraction'] = odom / (steps + 1)
     if not r['ok'] or rtf is None:

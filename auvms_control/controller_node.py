@@ -1,4 +1,4 @@
-"""The ``controller`` node: the task-space controller (auvms_control.controller) on ROS 2 topics. On sim time.
+"""The ``controller`` node: the task-space controller (auvms_control.controller) on ROS 2 topics.
 
 It pairs ``odom`` and ``joint_states`` by stamp, evaluates the desired end-effector state at that stamp from the
 latest ``trajectory`` (a horizon of points), runs the control law and answers with ``cmd/thrusters`` and
@@ -18,10 +18,15 @@ after ``state_timeout`` without state such a state is taken as a restarted simul
 trajectory that is malformed, not in frame world, beyond the bounds, or starts ``stamp_tolerance`` s after / ends
 before the clock (``refused_trajectories``; the previous one is kept). The stamp checks against the clock apply
 once /clock has been received.
+
+The clock is the newest /clock, read from its bytes (rclpy's sim-time clock, use_sim_time, costs ~0.1 ms of Python
+per /clock message, on the loop's critical path); without /clock no stamp is judged against a clock. Its timers
+run on wall time.
 """
 from __future__ import annotations
 
 import math
+import struct
 import sys
 import time
 from dataclasses import dataclass
@@ -33,6 +38,7 @@ from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock as RosClock
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
@@ -45,6 +51,7 @@ from .controller import ControllerParams, TaskSpaceController
 from .trajectory import from_points, trajectory_from_cdr
 
 NODE_NAME = 'controller'
+_CLOCK = struct.Struct('<iI')  # builtin_interfaces/Time in a serialized rosgraph_msgs/Clock
 
 
 @dataclass
@@ -103,7 +110,7 @@ def all_docs() -> dict:
     return d
 
 
-TOPICS = ('odom [nav_msgs/Odometry] (in)', 'joint_states [sensor_msgs/JointState] (in)',
+TOPICS = ('odom [nav_msgs/Odometry] (in)', 'joint_states [sensor_msgs/JointState] (in)', '/clock [rosgraph_msgs/Clock] (in)',
           'trajectory [trajectory_msgs/MultiDOFJointTrajectory, transient local] (in)',
           'cmd/thrusters [sensor_msgs/JointState: thruster_1..4 effort N] (out)',
           'cmd/joint_torques [sensor_msgs/JointState: joint1, joint2 effort N m] (out)',
@@ -208,6 +215,8 @@ class ControllerNode(Node):
         # Raw: rclpy would build ~10 Python objects per point (~2 ms a message, a stall of the loop); the few
         # numbers needed are read from the bytes (trajectory.trajectory_from_cdr).
         self.create_subscription(MultiDOFJointTrajectory, 'trajectory', self._on_trajectory, traj_qos, raw=True)
+        self.sim_clock_ns = None  # the newest /clock (_clock_ns)
+        self.create_subscription(RosClock, '/clock', self._on_clock, latest, raw=True)
 
         self.counters = {'states': 0, 'answers': 0, 'repeated_answers': 0, 'refused_odom': 0,
                          'refused_joint_states': 0, 'stale_states': 0, 'future_states': 0, 'trajectories': 0,
@@ -251,9 +260,14 @@ class ControllerNode(Node):
 
     # --- inputs -----------------------------------------------------------------------------------------------
     def _clock_ns(self):
-        """The node's clock, ns; None before the first /clock (sim time at 0): no stamp is judged against it."""
-        now = self.get_clock().now().nanoseconds
-        return now if now > 0 else None
+        """The newest /clock, ns; None before the first one: no stamp is judged against a clock."""
+        return self.sim_clock_ns
+
+    def _on_clock(self, data):
+        if len(data) >= 12 and data[:2] == b'\x00\x01':  # (a malformed /clock is not ours to judge: ignored)
+            sec, nanosec = _CLOCK.unpack_from(data, 4)
+            if sec >= 0 and nanosec < cv.NS and (sec or nanosec):
+                self.sim_clock_ns = sec * cv.NS + nanosec
 
     def _stamp_ok(self, stamp: int, what: str) -> bool:
         """False (counted, warned) for a state stamped ahead of the clock, or before the last answered state while
@@ -393,7 +407,7 @@ class ControllerNode(Node):
                    + c['future_states'])
         level = 1 if refused or self.timed_out else 0
         text = 'ok' if not level else ('input refused' if refused else 'no state')
-        now = self.get_clock().now().nanoseconds * 1e-9
+        now = (self._clock_ns() or 0) * 1e-9
         self.pub_diag.publish(cv.diagnostics_msg(now, f'auvms/{self.get_name()}', c, text, level))
 
     def on_shutdown(self):
@@ -403,7 +417,7 @@ class ControllerNode(Node):
 def main(argv=None) -> int:
     argv = list(sys.argv if argv is None else argv)
     usage = usage_text('controller', __doc__.strip().splitlines()[0], all_defaults(), all_docs(), TOPICS)
-    return run_node(ControllerNode, argv, usage, 'controller', sim_time=True)
+    return run_node(ControllerNode, argv, usage, 'controller')
 
 
 if __name__ == '__main__':
