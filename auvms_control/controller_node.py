@@ -44,7 +44,8 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from auvms_sim import cdr
 from auvms_sim import conversions as cv
-from auvms_sim.nodeutil import TypedParameters, defaults_of, field_docs, run_node, usage_text
+from auvms_sim.nodeutil import (TypedParameters, defaults_of, field_docs, run_node, start_only_reason,
+                                usage_text)
 from auvms_sim.params import PLANT_SECTIONS, PlantParams, _b, _f, _i, from_dict
 
 from .controller import ControllerParams, TaskSpaceController
@@ -87,13 +88,7 @@ def build_config(data: dict) -> ControllerConfig:
 
 
 def frozen_reason(name: str) -> str | None:
-    if name.split('.', 1)[0] in PLANT_SECTIONS:
-        return "cannot change at runtime: the controller's model is built from it at start (restart the controller)"
-    if name == 'controller.rate':
-        return 'cannot change at runtime: the control period is fixed for a run'
-    if name == 'qos_depth':
-        return 'cannot change at runtime: the topics are created with it at start'
-    return None
+    return start_only_reason(name, "the controller's model", 'controller')
 
 
 def all_defaults() -> dict:

@@ -154,6 +154,20 @@ class TypedParameters:
             self.on_change(self.current(), mine)
 
 
+def start_only_reason(name: str, built: str, node: str) -> str | None:
+    """Why parameter ``name`` of the simulator or controller cannot change while the node runs (None: it can):
+    the model sections (``built`` is made from them at start: restart ``node``), the control rate and the QoS
+    depth."""
+    from .params import PLANT_SECTIONS
+    if name.split('.', 1)[0] in PLANT_SECTIONS:
+        return f'cannot change at runtime: {built} is built from it at start (restart the {node})'
+    if name == 'controller.rate':
+        return 'cannot change at runtime: the control period is fixed for a run'
+    if name == 'qos_depth':
+        return 'cannot change at runtime: the topics are created with it at start'
+    return None
+
+
 def make_executor(context=None):
     """rclpy's EventsExecutor when AUVMS_EXECUTOR is not 'single' (several times less overhead per callback than
     the SingleThreadedExecutor, which rebuilds its wait set each time), else the SingleThreadedExecutor.

@@ -38,7 +38,7 @@ from visualization_msgs.msg import MarkerArray
 from . import cdr
 from . import conversions as cv
 from .latency import LatencyMeter
-from .nodeutil import TypedParameters, defaults_of, field_docs, run_node, usage_text
+from .nodeutil import TypedParameters, defaults_of, field_docs, run_node, start_only_reason, usage_text
 from .params import PLANT_SECTIONS, ParamError, PlantParams, _f, _i, _s, from_dict
 from .plant import Plant
 
@@ -115,13 +115,7 @@ def control_substeps(rate: float, dt: float) -> int:
 
 
 def frozen_reason(name: str) -> str | None:
-    if name.split('.', 1)[0] in PLANT_SECTIONS:
-        return 'cannot change at runtime: the plant is built from it at start (restart the simulator)'
-    if name == 'controller.rate':
-        return 'cannot change at runtime: the control period is fixed for a run'
-    if name == 'qos_depth':
-        return 'cannot change at runtime: the topics are created with it at start'
-    return None
+    return start_only_reason(name, 'the plant', 'simulator')
 
 
 def all_defaults() -> dict:
