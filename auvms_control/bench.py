@@ -233,7 +233,8 @@ def bench_pingpong(ros: RosSide, env: dict, n: int = 1000) -> dict:
 # --- ROS loop runs ---------------------------------------------------------------------------------------------------
 
 def _run_nodes(ros: RosSide, env: dict, log_dir: str, mode: str, duration: float, rate: float | None,
-               timeout: float, simulator: dict | None = None, controller: dict | None = None) -> dict:
+               timeout: float, simulator: dict | None = None, controller: dict | None = None,
+               realtime_priority: int = 0) -> dict:
     """Simulator, controller, trajectory and recorder via the launcher until the simulator ends; the simulator's
     last /diagnostics status (real_time_factor, steps, latency_*), the recorder's, and the CPU µs each node
     process used per control period (between the first and the last simulator status of the run: start-up is
@@ -251,7 +252,8 @@ def _run_nodes(ros: RosSide, env: dict, log_dir: str, mode: str, duration: float
     common = {} if rate is None else {'controller.rate': float(rate)}
     nodes = ('simulator', 'controller', 'trajectory', 'recorder')
     ros.status.clear()
-    launcher = launch.Launcher(None, NAMESPACE, nodes, overrides, common, log_dir=log_dir, env=env)
+    launcher = launch.Launcher(None, NAMESPACE, nodes, overrides, common, log_dir=log_dir, env=env,
+                               realtime_priority=realtime_priority)
     launcher.start()
     marks = []  # (steps, {node: cpu s}) at each new simulator status
 
@@ -274,7 +276,8 @@ def _run_nodes(ros: RosSide, env: dict, log_dir: str, mode: str, duration: float
         if all(c0[k] is not None and c1[k] is not None for k in c0):
             cpu = {k: round((c1[k] - c0[k]) / (n1 - n0) * 1e6, 1) for k in c0}
             cpu['total'] = round(sum(cpu.values()), 1)
-    return {'ok': result.code == 0, 'reason': result.describe(), 'simulator': sim, 'recorder': rec, 'cpu': cpu}
+    return {'ok': result.code == 0, 'reason': result.describe(), 'simulator': sim, 'recorder': rec, 'cpu': cpu,
+            'realtime': dict(launcher.realtime)}
 
 
 def _float(d: dict, key: str):
@@ -326,9 +329,9 @@ def bench_lockstep(ros: RosSide, env: dict, log_dir: str, duration: float = 30.0
 
 
 def bench_latency(ros: RosSide, env: dict, log_dir: str, duration: float = 8.0,
-                  simulator: dict | None = None) -> dict:
-    r = _run_nodes(ros, env, os.path.join(log_dir, 'free_run'), 'free_run', duration, None,
-                   timeout=120.0 + 2.0 * duration, simulator=simulator)
+                  simulator: dict | None = None, realtime_priority: int = 0, name: str = 'free_run') -> dict:
+    r = _run_nodes(ros, env, os.path.join(log_dir, name), 'free_run', duration, None,
+                   timeout=120.0 + 2.0 * duration, simulator=simulator, realtime_priority=realtime_priority)
     sim = r['simulator']
     lat = {'median': _float(sim, 'latency_median_us'), 'p99': _float(sim, 'latency_p99_us'),
            'max': _float(sim, 'latency_max_us'), 'samples': int(_float(sim, 'latency_samples') or 0)}
@@ -336,6 +339,12 @@ def bench_latency(ros: RosSide, env: dict, log_dir: str, duration: float = 8.0,
            'free_run_rtf': _float(sim, 'real_time_factor'), 'free_run_cpu_us_per_period': r['cpu']}
     if not r['ok'] or lat['median'] is None:
         out['latency_error'] = r['reason'] if not r['ok'] else 'no latency on the simulator diagnostics'
+    steps = _float(sim, 'steps')
+    odom = _bag_count(os.path.join(log_dir, name, 'bench.mcap'), f'{NAMESPACE}/odom')
+    if steps is not None and odom is not None:
+        out['free_run_recorded_odom_fraction'] = odom / (steps + 1)
+    if realtime_priority:
+        out['realtime'] = r['realtime']
     return out
 
 
@@ -476,6 +485,9 @@ def add_arguments(parser) -> None:
     parser.add_argument('--thin-period', type=float, default=0.1, metavar='S',
                         help='a second lockstep run with /clock, end_effector/pose, ground_truth/* and controller/* '
                              'every S sim s (default 0.1; 0 = no such run)')
+    parser.add_argument('--realtime-priority', type=int, default=0, metavar='N',
+                        help="a second free-run latency run with the simulator and controller SCHED_FIFO at priority "
+                             "N (the launcher's --realtime-priority; 0 = no such run, the default)")
     parser.add_argument('--ground-truth-period', type=float, default=None, metavar='S',
                         help="the simulator's ground_truth_period in both ROS runs (default: its own, 0 = every "
                              'state)')
@@ -522,6 +534,12 @@ def run(args) -> int:
             if 'latency_us' in wanted:
                 print(f'bench: free-run latency, {args.latency_duration:g} s ...', file=sys.stderr)
                 res.update(bench_latency(ros, env, log_dir, args.latency_duration, simulator=sim_params))
+                if args.realtime_priority > 0:
+                    print(f'bench: free-run latency, simulator and controller SCHED_FIFO {args.realtime_priority} '
+                          '...', file=sys.stderr)
+                    rt = bench_latency(ros, env, log_dir, args.latency_duration, simulator=sim_params,
+                                       realtime_priority=args.realtime_priority, name='free_run_rt')
+                    res.update({f'rt_{k}': v for k, v in rt.items()})
             if 'recorder_msgs_per_s' in wanted:
                 print('bench: recorder throughput ...', file=sys.stderr)
                 res.update(bench_recorder(ros, env, log_dir, args.recorder_seconds, args.recorder_max_rate))
@@ -600,6 +618,18 @@ def format_table(res: dict) -> str:
         if cpu:
             row('  free_run_cpu_us_per_period', cpu['total'], 'µs CPU per period: ' + ', '.join(
                 f'{k} {v:.0f}' for k, v in cpu.items() if k != 'total'), digits=0)
+        if 'free_run_recorded_odom_fraction' in res:
+            row('  free_run_recorded_odom_fraction', res['free_run_recorded_odom_fraction'],
+                'of the states in the bag (its start-up included)', digits=3)
+    if 'rt_latency_us' in res:
+        lat = res['rt_latency_us']
+        refused = [str(v) for v in res.get('rt_realtime', {}).values() if v is not True]
+        how = 'SCHED_FIFO' if not refused else 'SCHED_FIFO refused: ' + '; '.join(refused)
+        row('latency_us median (rt)', lat.get('median'), f'µs, simulator and controller {how}', digits=0)
+        row('latency_us p99 (rt)', lat.get('p99'), 'µs', key='latency_p99_us', digits=0)
+        if 'rt_free_run_recorded_odom_fraction' in res:
+            row('  rt_free_run_recorded_odom_fraction', res['rt_free_run_recorded_odom_fraction'],
+                'of the states in the bag (its start-up included)', digits=3)
     if 'recorder_msgs_per_s' in res:
         row('recorder_msgs_per_s', res['recorder_msgs_per_s'], f'Odometry msgs/s without loss '
             f'(limit: {res.get("recorder_limit")})', digits=0)

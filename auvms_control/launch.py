@@ -1,7 +1,8 @@
 """The launcher: starts the auvms nodes as separate processes with one scenario, supervises them, stops them.
 
     python -m auvms_control.launch [--scenario FILE] [--namespace NS] [--free-run] [--duration S] [--seed N]
-                                   [--record [BAG]] [--log-dir DIR] [-p NODE:NAME:=VALUE ...]
+                                   [--record [BAG]] [--log-dir DIR] [--realtime-priority N]
+                                   [-p NODE:NAME:=VALUE ...]
 
 Every node gets ``--ros-args --params-file <scenario> -r __ns:=<namespace>`` (plus its own ``-p`` overrides).
 The scenario (``config/auvms.yaml`` by default; ``extends`` chains and plain YAML are resolved) is checked first
@@ -162,6 +163,29 @@ class _Child:
             t.join(timeout=5)
 
 
+# The loop's two processes: with --realtime-priority they run SCHED_FIFO, so that the observers (recorder,
+# trajectory node) and everything else on the machine wait for them, not the other way round.
+REALTIME_NODES = ('simulator', 'controller')
+
+
+def _set_fifo(pid: int, priority: int):
+    """SCHED_FIFO at ``priority`` for process ``pid`` and its threads (threads it creates later inherit it):
+    True, or why not (e.g. not permitted: CAP_SYS_NICE or an rtprio limit is needed)."""
+    tids = [pid]
+    try:
+        tids = [int(t) for t in os.listdir(f'/proc/{pid}/task')]
+    except OSError:
+        pass
+    try:
+        for tid in tids:
+            os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
+    except PermissionError:
+        return 'SCHED_FIFO not permitted: needs CAP_SYS_NICE or an rtprio limit'
+    except (OSError, AttributeError) as exc:
+        return f'SCHED_FIFO failed: {exc}'
+    return True
+
+
 class Launcher:
     """Start, supervise and stop a set of auvms nodes. Use as a context manager (stops at exit).
 
@@ -171,7 +195,7 @@ class Launcher:
     def __init__(self, scenario: str | None = None, namespace: str = DEFAULT_NAMESPACE, nodes=DEFAULT_NODES,
                  overrides: dict | None = None, common: dict | None = None, remaps: dict | None = None,
                  log_dir: str | None = None, env: dict | None = None, domain_id: int | None = None,
-                 echo: bool = False):
+                 echo: bool = False, realtime_priority: int = 0):
         unknown = [n for n in nodes if n not in ENTRY_POINTS]
         if unknown:
             raise ValueError(f'unknown node(s) {unknown}; known: {", ".join(ENTRY_POINTS)}')
@@ -187,6 +211,10 @@ class Launcher:
         self.remaps = remaps or {}
         self.env = ros_environment(env, domain_id)
         self.echo = echo
+        if not 0 <= int(realtime_priority) <= 99:
+            raise ValueError(f'realtime_priority must be 0 (off) .. 99, got {realtime_priority}')
+        self.realtime_priority = int(realtime_priority)
+        self.realtime = {}  # node -> True (SCHED_FIFO applied) or the reason it was not
         self.children: dict[str, _Child] = {}
         self.stopped: set = set()
 
@@ -198,6 +226,10 @@ class Launcher:
     def start(self, names=None):
         for name in names or self.nodes:
             self.children[name] = _Child(name, self.argv(name), self.env, self.log_dir, self.echo)
+            if self.realtime_priority and name in REALTIME_NODES:
+                self.realtime[name] = _set_fifo(self.children[name].proc.pid, self.realtime_priority)
+                if self.realtime[name] is not True:
+                    print(f'launch: {name}: normal scheduling ({self.realtime[name]})', file=sys.stderr)
         return self
 
     def ended(self):
@@ -300,9 +332,15 @@ def main(argv=None) -> int:
     ap.add_argument('--record', nargs='?', const='', metavar='BAG', help='also run the recorder (output BAG)')
     ap.add_argument('--log-dir', help='node logs and the parameter file (default: a temporary directory)')
     ap.add_argument('--quiet', action='store_true', help="do not echo the nodes' output")
+    ap.add_argument('--realtime-priority', type=int, default=0, metavar='N',
+                    help='run the simulator and controller SCHED_FIFO at priority N (1..99; 0 = off, the default): '
+                         'free-run latency without the other processes in the way; in lockstep the two can starve '
+                         'a recorder on a 2-core machine')
     ap.add_argument('-p', dest='params', action='append', metavar='[NODE:]NAME:=VALUE',
                     help='parameter override for one node or all')
     args = ap.parse_args(argv)
+    if not 0 <= args.realtime_priority <= 99:
+        ap.error(f'--realtime-priority must be 0 (off) .. 99, got {args.realtime_priority}')
     try:
         per, common = _overrides(args.params)
     except argparse.ArgumentTypeError as exc:
@@ -325,7 +363,7 @@ def main(argv=None) -> int:
             per.setdefault('recorder', {})['output'] = args.record
     try:
         launcher = Launcher(args.scenario, args.namespace, nodes, per, common, log_dir=args.log_dir,
-                            echo=not args.quiet)
+                            echo=not args.quiet, realtime_priority=args.realtime_priority)
     except ParamError as exc:
         print(f'launch: bad scenario: {exc}', file=sys.stderr)
         return 2

@@ -507,3 +507,30 @@ def test_observer_topics_at_their_own_periods(ros_env, tmp_path):
         got = {s for s in stamps[topic] if s >= late}
         final = {end} if '/cmd/' not in topic else got & {end}
         assert got == set(range(late, end, period)) | final, topic
+
+
+@pytest.mark.ros
+def test_launcher_realtime_priority_for_the_loop_only(ros_env, tmp_path):
+    """--realtime-priority: the simulator and controller (and their threads) run SCHED_FIFO at that priority, the
+    other nodes keep normal scheduling; where it is not permitted the launcher says why and runs them normally."""
+    with Launcher(None, NS, ('simulator', 'controller', 'trajectory'), env=ros_env, log_dir=str(tmp_path / 'logs'),
+                  overrides={'simulator': {'mode': 'free_run', 'duration': 3.0}},
+                  realtime_priority=7) as launcher:
+        launcher.start()
+        ctrl = launcher.children['controller']
+        assert wait_for(lambda: 'variant' in ''.join(ctrl.tail), 60), 'controller did not start'
+        for name, child in launcher.children.items():
+            pid = child.proc.pid
+            tids = [int(t) for t in os.listdir(f'/proc/{pid}/task')]
+            policies = {os.sched_getscheduler(t) for t in tids}
+            if name in ('simulator', 'controller') and launcher.realtime[name] is True:
+                assert policies == {os.SCHED_FIFO} and len(tids) > 1, (name, policies)  # DDS threads too
+                assert os.sched_getparam(pid).sched_priority == 7
+            elif name in ('simulator', 'controller'):
+                assert 'not permitted' in launcher.realtime[name], launcher.realtime[name]
+            else:
+                assert os.SCHED_FIFO not in policies, name
+        result = launcher.supervise(timeout=60)
+    assert result.code == 0, result.describe()
+    with pytest.raises(ValueError, match='realtime_priority'):
+        Launcher(None, NS, ('simulator',), env=ros_env, log_dir=str(tmp_path / 'l2'), realtime_priority=100)
