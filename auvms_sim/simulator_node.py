@@ -374,28 +374,29 @@ class SimulatorNode(Node):
 
     # --- publishing -----------------------------------------------------------------------------------------
     def _publish_state(self):
-        """The measured state first (what the controller waits for), then /clock, then the observers' topics
+        """The measured state first (what the controller waits for), then /clock and the observers' topics
         (end-effector pose, ground truth, markers): at once in lockstep (the controller computes meanwhile), in
         free run once both commands answering this state are in (at the next tick before the advance at the
         latest), so that this state's commands reach an idle simulator (their latency is then the controller's and
-        the transport's, not the cost of these messages)."""
+        the transport's, not the cost of these messages and of their readers' wake-ups: /clock alone wakes the
+        trajectory node and the recorder)."""
         m, s = self.measurement, self.plant.state
         ns = self.stamp
         self.latency.sent(ns)
         self.pub_odom.publish(self.wire_odom.encode(ns, m.q, m.nu, self.pose_var, self.twist_var))
         self.pub_js.publish(self.wire_arm.encode(ns, m.q[3:5], m.qd[3:5], s.joint_torque))
         self.last_publish_wall = time.monotonic()
-        if self._due('clock', self.cfg.node.clock_period, s.t):
-            self.pub_clock.publish(cdr.clock_cdr(ns))
         self._observers_due = True
         if self.cfg.node.mode != 'free_run':
             self._publish_observers()
 
     def _publish_observers(self):
-        """End-effector pose, ground truth and markers of the current state, once."""
+        """/clock, end-effector pose, ground truth and markers of the current state, once."""
         if not self._observers_due:
             return
         self._observers_due = False
+        if self._due('clock', self.cfg.node.clock_period, self.plant.state.t):
+            self.pub_clock.publish(cdr.clock_cdr(self.stamp))
         m, s = self.measurement, self.plant.state
         t = s.t
         node = self.cfg.node
