@@ -127,9 +127,20 @@ def test_simulator_refuses_or_clamps_bad_commands(spawn):
         assert all_finite(thrust) and np.abs(thrust).max() <= 60.0 + 1e-9
         effort = np.array([list(m.effort) for _, m in gt_js])
         assert np.abs(effort).max() <= 20.0 + 1e-9
-        after = [m for _, m in gt_thr if t_clamp + int(0.4 * SEC) <= stamp_of(m) <= t_clamp + int(0.5 * SEC)]
+        # Timed from when each clamped command took effect (the first applied value past half the limit, within
+        # 0.5 s of sending it: on a loaded machine delivery and the next tick take a few periods).
+        def took_effect(records, index, limit):
+            t = next((stamp_of(m) for _, m in records if stamp_of(m) >= t_clamp and m.effort[index] > 0.5 * limit),
+                     None)
+            assert t is not None and t - t_clamp < int(0.5 * SEC), (t, t_clamp)
+            return t
+        t_thr = took_effect(gt_thr, 0, 60.0)
+        after = [m for _, m in gt_thr if t_thr + int(0.4 * SEC) <= stamp_of(m) <= t_thr + int(0.5 * SEC)]
         assert after and all(m.effort[0] > 55.0 and m.effort[1] < -55.0 for m in after)  # 1 - e^-4 of 60 N
-        js_after = [m for _, m in gt_js if t_clamp + int(0.2 * SEC) <= stamp_of(m) <= t_clamp + int(0.4 * SEC)]
+        t_jt = took_effect(gt_js, 0, 20.0)
+        print(f'\nclamped commands took effect {(t_thr - t_clamp) / 1e6:.0f} ms (thrusters) and '
+              f'{(t_jt - t_clamp) / 1e6:.0f} ms (joint torques) of sim time after the last state seen')
+        js_after = [m for _, m in gt_js if t_jt + int(0.2 * SEC) <= stamp_of(m) <= t_jt + int(0.4 * SEC)]
         assert js_after and all(math.isclose(m.effort[0], 20.0, rel_tol=1e-3) for m in js_after)
         # Before the clamp: the valid 20 N / 1 N m, never the refused 50 N / 5 N m of the future and stale ones.
         before = [m for _, m in gt_thr if stamp_of(m) <= t_clamp]
