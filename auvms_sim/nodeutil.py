@@ -230,7 +230,7 @@ def run_node(make_node: Callable[[], object], argv=None, usage: str = '', prog: 
     import time
 
     import rclpy
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.executors import ExternalShutdownException
 
     # Our own SIGINT/SIGTERM handlers: they only ask the loop to stop, so the context is still valid while the
     # node says goodbye (rclpy's would shut it down first and the last log lines would fail to reach /rosout).

@@ -14,7 +14,6 @@ import math
 import os
 import sys
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 import yaml
