@@ -28,17 +28,11 @@ from typing import Sequence
 import numpy as np
 
 from .conversions import (BASE_LINK, JOINT_NAMES, NS, WORLD, MessageError, arm_from_fields, command_from_fields,
-                          joint_state_to_arm, odometry_to_vehicle, parse_command, vehicle_from_fields)
+                          joint_state_to_arm, odometry_to_vehicle, parse_command, split_ns, vehicle_from_fields)
 
 HEADER = b'\x00\x01\x00\x00'  # CDR, little-endian, no options
 _U32 = struct.Struct('<I')
 _STAMP = struct.Struct('<iI')
-
-
-def _stamp_of(ns: int) -> tuple[int, int]:
-    if ns < 0:
-        raise MessageError(f'negative time {ns} ns')
-    return divmod(int(ns), NS)
 
 
 # --- writing: templates of a fixed shape --------------------------------------------------------------------------
@@ -104,7 +98,7 @@ class Template:
         buf = bytearray(self.buf)
         for (off, kind, n), v in zip(self.slots, values):
             if kind == 'stamp':
-                _STAMP.pack_into(buf, off, *_stamp_of(v))
+                _STAMP.pack_into(buf, off, *split_ns(v))
             else:
                 a = np.asarray(v, dtype='<f8')
                 if a.shape != (n,):
@@ -143,7 +137,6 @@ class JointStateWriter:
         self.t = Template().header(frame_id).strings(list(names))
         for present in (positions, velocities, efforts):
             self.t.double_seq(n if present else 0)
-        self.present = [p for p in (positions, velocities, efforts) if p and n]
 
     def encode(self, ns: int, *fields) -> bytes:
         """fields: one array per field present, in the order position, velocity, effort."""
@@ -185,7 +178,7 @@ class PlanarVectorWriter:
 
 def clock_cdr(ns: int) -> bytes:
     """rosgraph_msgs/Clock."""
-    return HEADER + _STAMP.pack(*_stamp_of(ns))
+    return HEADER + _STAMP.pack(*split_ns(ns))
 
 
 # --- reading: views of the fields the conversions check ----------------------------------------------------------
@@ -285,6 +278,8 @@ class TrajectoryWriter:
     def __init__(self, joint_name: str, frame_id: str = WORLD):
         self.joint_name, self.frame_id = joint_name, frame_id
         self._layouts: dict[int, tuple] = {}
+        head = Template().header(frame_id).strings([joint_name])
+        self._count_at = len(head.buf) + (-(len(head.buf) - 4) % 4)  # byte of the points count (read)
 
     def _layout(self, n: int):
         if n not in self._layouts:
@@ -309,8 +304,7 @@ class TrajectoryWriter:
     def read(self, data):
         """(stamp ns, time from stamp ns (n,), pos, vel, acc (n, 2)) of a message of exactly the layout this
         writer sends (any n), else None: the caller parses it in full (auvms_control.trajectory)."""
-        head = Template().header(self.frame_id).strings([self.joint_name])
-        at = len(head.buf) + (-(len(head.buf) - 4) % 4)  # the points count
+        at = self._count_at
         if len(data) < at + 4:
             return None
         (n,) = _U32.unpack_from(data, at)
@@ -342,7 +336,7 @@ class TrajectoryWriter:
         values[:, 7:9] = vel          # velocities[0].linear
         values[:, 13:15] = acc        # accelerations[0].linear
         buf = bytearray(t.buf)
-        _STAMP.pack_into(buf, t.slots[0][0], *_stamp_of(stamp_ns))
+        _STAMP.pack_into(buf, t.slots[0][0], *split_ns(stamp_ns))
         payload = memoryview(buf)[4:]
         np.frombuffer(payload[:len(payload) // 8 * 8], dtype='<f8')[f8] = values  # (a writable view of buf)
         np.frombuffer(payload[:len(payload) // 4 * 4], dtype='<u4')[u4] = np.stack(divmod(offsets_ns, NS), axis=1)

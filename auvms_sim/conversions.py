@@ -41,10 +41,15 @@ def time_to_ns(t: float) -> int:
     return int(round(float(t) * NS))
 
 
-def ns_to_stamp(ns: int) -> Time:
+def split_ns(ns: int) -> tuple[int, int]:
+    """Integer nanoseconds -> (sec, nanosec) of a builtin_interfaces/Time; MessageError for a negative time."""
     if ns < 0:
         raise MessageError(f'negative time {ns} ns')
-    sec, nanosec = divmod(int(ns), NS)
+    return divmod(int(ns), NS)
+
+
+def ns_to_stamp(ns: int) -> Time:
+    sec, nanosec = split_ns(ns)
     return Time(sec=sec, nanosec=nanosec)
 
 
