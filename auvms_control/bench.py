@@ -276,8 +276,11 @@ def _run_nodes(ros: RosSide, env: dict, log_dir: str, mode: str, duration: float
         if all(c0[k] is not None and c1[k] is not None for k in c0):
             cpu = {k: round((c1[k] - c0[k]) / (n1 - n0) * 1e6, 1) for k in c0}
             cpu['total'] = round(sum(cpu.values()), 1)
+    steps = _float(sim, 'steps')
+    odom = _bag_count(overrides['recorder']['output'], f'{NAMESPACE}/odom')
+    fraction = odom / (steps + 1) if steps is not None and odom is not None else None
     return {'ok': result.code == 0, 'reason': result.describe(), 'simulator': sim, 'recorder': rec, 'cpu': cpu,
-            'realtime': dict(launcher.realtime)}
+            'realtime': dict(launcher.realtime), 'recorded_odom_fraction': fraction}
 
 
 def _float(d: dict, key: str):
@@ -319,10 +322,8 @@ def bench_lockstep(ros: RosSide, env: dict, log_dir: str, duration: float = 30.0
            'lockstep_round_trip_median_us': _float(sim, 'latency_median_us'),
            'lockstep_round_trip_p99_us': _float(sim, 'latency_p99_us'),
            'lockstep_cpu_us_per_period': r['cpu']}
-    steps = _float(sim, 'steps')
-    odom = _bag_count(os.path.join(log_dir, name, 'bench.mcap'), f'{NAMESPACE}/odom')
-    if steps is not None and odom is not None:
-        out['lockstep_recorded_odom_fraction'] = odom / (steps + 1)
+    if r['recorded_odom_fraction'] is not None:
+        out['lockstep_recorded_odom_fraction'] = r['recorded_odom_fraction']
     if not r['ok'] or rtf is None:
         out['lockstep_error'] = r['reason'] if not r['ok'] else 'no simulator diagnostics'
     return out
@@ -339,10 +340,8 @@ def bench_latency(ros: RosSide, env: dict, log_dir: str, duration: float = 8.0,
            'free_run_rtf': _float(sim, 'real_time_factor'), 'free_run_cpu_us_per_period': r['cpu']}
     if not r['ok'] or lat['median'] is None:
         out['latency_error'] = r['reason'] if not r['ok'] else 'no latency on the simulator diagnostics'
-    steps = _float(sim, 'steps')
-    odom = _bag_count(os.path.join(log_dir, name, 'bench.mcap'), f'{NAMESPACE}/odom')
-    if steps is not None and odom is not None:
-        out['free_run_recorded_odom_fraction'] = odom / (steps + 1)
+    if r['recorded_odom_fraction'] is not None:
+        out['free_run_recorded_odom_fraction'] = r['recorded_odom_fraction']
     if realtime_priority:
         out['realtime'] = r['realtime']
     return out
@@ -579,6 +578,16 @@ def format_table(res: dict) -> str:
         target, ok = _target(key or name, value)
         rows.append((name, num(value, digits) if not isinstance(value, str) else value, unit, target, ok))
 
+    def cpu_row(key):
+        cpu = res.get(key)
+        if cpu:
+            row(f'  {key}', cpu['total'], 'µs CPU per period: ' + ', '.join(
+                f'{k} {v:.0f}' for k, v in cpu.items() if k != 'total'), digits=0)
+
+    def fraction_row(key):
+        if key in res:
+            row(f'  {key}', res[key], 'of the states in the bag (its start-up included)', digits=3)
+
     if 'core_rtf' in res:
         row('core_rtf', res['core_rtf'], f'x real time (control {res["controller_rate_hz"]:g} Hz)')
         row('  plant_step_us', res['plant_step_us'], 'µs per 1 kHz step', digits=2)
@@ -588,21 +597,13 @@ def format_table(res: dict) -> str:
         row('  lockstep_period_us', res.get('lockstep_period_us'), 'µs wall per control period', digits=0)
         row('  lockstep_round_trip_median_us', res.get('lockstep_round_trip_median_us'),
             'µs state -> commands at the simulator', digits=0)
-        cpu = res.get('lockstep_cpu_us_per_period')
-        if cpu:
-            row('  lockstep_cpu_us_per_period', cpu['total'], 'µs CPU per period: ' + ', '.join(
-                f'{k} {v:.0f}' for k, v in cpu.items() if k != 'total'), digits=0)
-        if 'lockstep_recorded_odom_fraction' in res:
-            row('  lockstep_recorded_odom_fraction', res['lockstep_recorded_odom_fraction'],
-                'of the states in the bag (its start-up included)', digits=3)
+        cpu_row('lockstep_cpu_us_per_period')
+        fraction_row('lockstep_recorded_odom_fraction')
     if 'ros_lockstep_thin_rtf' in res:
         row('ros_lockstep_thin_rtf', res['ros_lockstep_thin_rtf'],
             f'x real time, observer topics every {res["thin_period_s"]:g} s', key='ros_lockstep_rtf')
         row('  thin_period_us', res.get('thin_period_us'), 'µs wall per control period', digits=0)
-        cpu = res.get('thin_cpu_us_per_period')
-        if cpu:
-            row('  thin_cpu_us_per_period', cpu['total'], 'µs CPU per period: ' + ', '.join(
-                f'{k} {v:.0f}' for k, v in cpu.items() if k != 'total'), digits=0)
+        cpu_row('thin_cpu_us_per_period')
     if 'pingpong_rtt_us' in res:
         row('pingpong_rtt_us', res['pingpong_rtt_us'], 'µs median rclpy round trip (the floor)', digits=0)
         row('  pingpong_p99_us', res.get('pingpong_p99_us'), 'µs', digits=0)
@@ -614,22 +615,15 @@ def format_table(res: dict) -> str:
         row('latency_us median', lat.get('median'), f'µs free run ({rate:g} Hz, {lat.get("samples")} periods)',
             digits=0)
         row('latency_us p99', lat.get('p99'), 'µs', key='latency_p99_us', digits=0)
-        cpu = res.get('free_run_cpu_us_per_period')
-        if cpu:
-            row('  free_run_cpu_us_per_period', cpu['total'], 'µs CPU per period: ' + ', '.join(
-                f'{k} {v:.0f}' for k, v in cpu.items() if k != 'total'), digits=0)
-        if 'free_run_recorded_odom_fraction' in res:
-            row('  free_run_recorded_odom_fraction', res['free_run_recorded_odom_fraction'],
-                'of the states in the bag (its start-up included)', digits=3)
+        cpu_row('free_run_cpu_us_per_period')
+        fraction_row('free_run_recorded_odom_fraction')
     if 'rt_latency_us' in res:
         lat = res['rt_latency_us']
         refused = [str(v) for v in res.get('rt_realtime', {}).values() if v is not True]
         how = 'SCHED_FIFO' if not refused else 'SCHED_FIFO refused: ' + '; '.join(refused)
         row('latency_us median (rt)', lat.get('median'), f'µs, simulator and controller {how}', digits=0)
         row('latency_us p99 (rt)', lat.get('p99'), 'µs', key='latency_p99_us', digits=0)
-        if 'rt_free_run_recorded_odom_fraction' in res:
-            row('  rt_free_run_recorded_odom_fraction', res['rt_free_run_recorded_odom_fraction'],
-                'of the states in the bag (its start-up included)', digits=3)
+        fraction_row('rt_free_run_recorded_odom_fraction')
     if 'recorder_msgs_per_s' in res:
         row('recorder_msgs_per_s', res['recorder_msgs_per_s'], f'Odometry msgs/s without loss '
             f'(limit: {res.get("recorder_limit")})', digits=0)
