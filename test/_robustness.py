@@ -102,6 +102,30 @@ def diagnostics(records, node: str) -> list[dict]:
     return out
 
 
+def wait_diagnostics(probe, records, node: str, pred, timeout: float = 10.0) -> dict:
+    """The newest /diagnostics status of ``node`` for which pred(values) holds (spins the probe until one comes)."""
+    found = []
+
+    def check():
+        d = diagnostics(records, node)
+        if d and pred(d[-1]):
+            found.append(d[-1])
+            return True
+        return False
+    probe.spin_until(check, timeout)
+    d = diagnostics(records, node)
+    assert found, f'no matching /diagnostics of {node}; last: {d[-1] if d else None}'
+    return found[-1]
+
+
+def wait_log(proc, text: str, timeout: float = 60.0) -> None:
+    """Wait until ``text`` is in the process's stderr (it must keep running meanwhile)."""
+    end = time.monotonic() + timeout
+    while text not in proc.output()[1]:
+        assert proc.running() and time.monotonic() < end, f'{proc.name}: no {text!r}:\n{proc.output()[1][-3000:]}'
+        time.sleep(0.05)
+
+
 def joint_state(stamp_ns, names, position=(), velocity=(), effort=()):
     from sensor_msgs.msg import JointState
     m = JointState()

@@ -59,7 +59,7 @@ import time
 import numpy as np
 import pytest
 
-from _robustness import CONFIG, NS, SEC, all_finite, odom_values
+from _robustness import CONFIG, NS, SEC, all_finite, odom_values, wait_log
 
 pytestmark = [pytest.mark.netns, pytest.mark.ros]
 
@@ -287,13 +287,6 @@ def _final_counters(proc) -> dict:
     return dict(kv.split('=', 1) for kv in m.group(1).split())
 
 
-def _wait_log(proc, text, timeout=60.0):
-    end = time.monotonic() + timeout
-    while text not in proc.output()[1]:
-        assert proc.running() and time.monotonic() < end, f'{proc.name}: no {text!r}:\n{proc.output()[1][-2000:]}'
-        time.sleep(0.05)
-
-
 def _loop_latency(reader):
     """{state stamp: ms from the state's arrival at the recorder (beside the simulator) to the arrival of its
     thruster command}: the round trip over the link plus the controller's time, per answered state. Resolution a few
@@ -327,10 +320,10 @@ def test_two_hosts_over_a_lossy_delayed_link(hosts, spawn, ros_env, tmp_path, dd
     ctrl = _node(spawn, hosts, 'ctl', 'controller', env_ctl, wait_for_trajectory=False)
     rec = _node(spawn, hosts, 'sim', 'recorder', env_sim, output=str(bag), topics=RECORDED)
     traj = _node(spawn, hosts, 'sim', 'trajectory', env_sim)
-    _wait_log(ctrl, 'variant')
-    _wait_log(rec, 'recording to')
+    wait_log(ctrl, 'variant')
+    wait_log(rec, 'recording to')
     sim = _node(spawn, hosts, 'sim', 'simulator', env_sim, mode='free_run', duration=duration)
-    _wait_log(sim, 'free_run: control period')
+    wait_log(sim, 'free_run: control period')
     t0 = time.monotonic()  # sim time ~ wall time from here (real-time factor 1, or a little slower)
     marks = []  # (kind, value, wall ns at its start, drop counters at its end)
     for i, (kind, value) in enumerate(levels):

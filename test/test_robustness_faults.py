@@ -14,8 +14,8 @@ import time
 import numpy as np
 import pytest
 
-from _robustness import (SEC, Probe, all_finite, count_lines, diagnostics, hold_trajectory, joint_state, node_proc,
-                         odom_values, stamp_of, time_msg)
+from _robustness import (SEC, Probe, all_finite, count_lines, hold_trajectory, joint_state, node_proc,
+                         odom_values, stamp_of, time_msg, wait_diagnostics, wait_log)
 
 pytestmark = pytest.mark.ros
 
@@ -24,26 +24,6 @@ JT = ['joint1', 'joint2']
 PERIOD = 5_000_000       # ns, 200 Hz control
 RECOVERY_BOUND_S = 6.0   # s of sim time: restarted controller's first command -> error < 1 cm for good
 TRACKING_BOUND = 0.01    # m
-
-
-def _wait_log(proc, text, timeout=60.0):
-    end = time.monotonic() + timeout
-    while text not in proc.output()[1]:
-        assert proc.running() and time.monotonic() < end, f'{proc.name}: no {text!r}:\n{proc.output()[1][-3000:]}'
-        time.sleep(0.05)
-
-
-def _latest(probe, records, node, pred, timeout=10.0):
-    out = []
-
-    def check():
-        d = diagnostics(records, node)
-        if d and pred(d[-1]):
-            out.append(d[-1])
-            return True
-        return False
-    assert probe.spin_until(check, timeout), f'{node}: {diagnostics(records, node)[-1:]}'
-    return out[-1]
 
 
 # --- stale input ------------------------------------------------------------------------------------------------
@@ -65,7 +45,7 @@ def test_simulator_zeroes_actuators_when_commands_stop_and_resumes(spawn):
         probe.wait_matched([thr, jt], timeout=60)
         assert probe.spin_until(lambda: gt_js, 30)
         # No command since the start: timed out once per input already (the start counts as the last command).
-        start = _latest(probe, diag, 'simulator', lambda d: d['command_timeouts'] == '2')
+        start = wait_diagnostics(probe, diag, 'simulator', lambda d: d['command_timeouts'] == '2')
 
         def command(seconds):
             end = time.monotonic() + seconds
@@ -88,7 +68,7 @@ def test_simulator_zeroes_actuators_when_commands_stop_and_resumes(spawn):
         assert len(zeroed) and np.abs(zeroed).max() < 0.1, zeroed[:3]
         effort = np.array([m.effort for _, m in gt_js if stamp_of(m) >= t_last + SEC])
         assert len(effort) and np.abs(effort).max() < 1e-3
-        d = _latest(probe, diag, 'simulator', lambda d: d['command_timeouts'] == '4')
+        d = wait_diagnostics(probe, diag, 'simulator', lambda d: d['command_timeouts'] == '4')
         assert d['level'] == 1 and d['message'] == 'commands timed out' and start['refused_commands'] == '0'
         err = sim.output()[1]
         for topic in ('cmd/thrusters', 'cmd/joint_torques'):  # said once per stop, not every period
@@ -155,7 +135,7 @@ def test_controller_zeroes_its_output_when_state_stops_and_resumes(spawn):
         w_zero, m_zero = zero[0]
         assert stamp_of(m_zero) == last                      # stamped with the last state it answered
         assert state_timeout <= w_zero - t_stop <= state_timeout + 0.4, w_zero - t_stop
-        d = _latest(probe, diag, 'controller', lambda d: d['state_timeouts'] == '1')
+        d = wait_diagnostics(probe, diag, 'controller', lambda d: d['state_timeouts'] == '1')
         assert d['level'] == 1 and d['message'] == 'no state' and d['zero_outputs'] == '1'
         answered_before = [m for w, m in thr if w < t_stop + 0.2 and any(m.effort)]
         assert answered_before and all(np.abs(m.effort).max() > 0.5 for m in answered_before)
@@ -164,7 +144,7 @@ def test_controller_zeroes_its_output_when_state_stops_and_resumes(spawn):
         resumed = [m for w, m in thr if stamp_of(m) > last]
         assert resumed and all(all_finite(m.effort) and np.abs(m.effort).max() > 0.5 for m in resumed)
         # Every state answered, plus the one zero output; back to OK; resumed, not reset.
-        d = _latest(probe, diag, 'controller', lambda d: int(d['answers']) == len(sent) + 1)
+        d = wait_diagnostics(probe, diag, 'controller', lambda d: int(d['answers']) == len(sent) + 1)
         assert d['level'] == 0 and d['message'] == 'ok' and d['resets'] == '1' and d['state_timeouts'] == '1'
         assert 'state again' in ctrl.output()[1] and ctrl.running()
         assert 'Traceback' not in ctrl.output()[1]
@@ -202,8 +182,8 @@ def test_controller_killed_and_restarted_mid_run_recovers(spawn, tmp_path):
     free = {'wait_for_trajectory': False}
     ctrl = node_proc(spawn, 'controller', overrides=free, proc_name='controller-1')
     for p in (rec_a, rec_b):
-        _wait_log(p, 'recording to')
-    _wait_log(ctrl, 'variant')
+        wait_log(p, 'recording to')
+    wait_log(ctrl, 'variant')
     sim = node_proc(spawn, 'simulator', overrides={'mode': 'free_run', 'duration': duration})
     # A probe watches the sim time and the first command (discovery of the new simulator can take seconds on a
     # loaded machine): the kill comes `settle` s of sim time after the loop closed.
@@ -219,7 +199,7 @@ def test_controller_killed_and_restarted_mid_run_recovers(spawn, tmp_path):
         assert ctrl.wait(timeout=10) == -signal.SIGKILL
         probe.spin(1.0)
         ctrl2 = node_proc(spawn, 'controller', overrides=free, proc_name='controller-2')
-        _wait_log(ctrl2, 'variant')
+        wait_log(ctrl2, 'variant')
         probe.spin(1.0)
         kill_b_ns = time.time_ns()  # the recorders' log times are wall receive times
         rec_b.popen.send_signal(signal.SIGKILL)

@@ -11,8 +11,8 @@ import math
 import numpy as np
 import pytest
 
-from _robustness import (SEC, Probe, all_finite, count_lines, diagnostics, hold_trajectory, joint_state, node_proc,
-                         odom_values, stamp_of, time_msg)
+from _robustness import (SEC, Probe, all_finite, count_lines, hold_trajectory, joint_state, node_proc,
+                         odom_values, stamp_of, time_msg, wait_diagnostics)
 
 pytestmark = pytest.mark.ros
 
@@ -24,22 +24,6 @@ NAN, INF = float('nan'), float('inf')
 def _alive(proc):
     assert proc.running(), f'{proc.name} died: {proc.output()[1][-3000:]}'
     assert 'Traceback' not in proc.output()[1]
-
-
-def _last_diag(probe, records, node, pred, timeout=10.0):
-    """The newest /diagnostics status of ``node`` for which pred(values) holds (waits for it)."""
-    found = []
-
-    def check():
-        d = diagnostics(records, node)
-        if d and pred(d[-1]):
-            found.append(d[-1])
-            return True
-        return False
-    probe.spin_until(check, timeout)
-    d = diagnostics(records, node)
-    assert found, f'no matching /diagnostics of {node}; last: {d[-1] if d else None}'
-    return found[-1]
 
 
 # --- simulator: cmd/thrusters, cmd/joint_torques ---------------------------------------------------------------
@@ -111,7 +95,7 @@ def test_simulator_refuses_or_clamps_bad_commands(spawn):
         valid()
         probe.spin(0.3)
 
-        c = _last_diag(probe, diag, 'simulator', lambda d: int(d['clamped_commands']) >= 2)
+        c = wait_diagnostics(probe, diag, 'simulator', lambda d: int(d['clamped_commands']) >= 2)
         n_thr, n_jt = len(bad_thr) + 1, len(bad_jt)
         assert int(c['refused_thrusters']) == n_thr and int(c['refused_joint_torques']) == n_jt, c
         assert int(c['refused_commands']) == n_thr + n_jt
@@ -283,7 +267,7 @@ def test_controller_refuses_bad_states_and_trajectories(spawn):
         for _ in range(3):
             send_valid()
 
-        c = _last_diag(probe, diag, 'controller', lambda d: int(d['states']) == len(valid))
+        c = wait_diagnostics(probe, diag, 'controller', lambda d: int(d['states']) == len(valid))
         assert int(c['refused_odom']) == len(bad_odom) and int(c['refused_joint_states']) == len(bad_js), c
         assert int(c['future_states']) == 2 and int(c['stale_states']) == 2, c
         assert int(c['refused_trajectories']) == len(bad_traj) and int(c['trajectories']) == 1, c
@@ -344,13 +328,13 @@ def test_trajectory_ignores_bad_start_poses(spawn):
             pose.publish(m)
             probe.spin(0.05)
         advance(1.5)
-        d = _last_diag(probe, diag, 'trajectory', lambda d: d['bad_pose_messages'] == str(len(bad)))
+        d = wait_diagnostics(probe, diag, 'trajectory', lambda d: d['bad_pose_messages'] == str(len(bad)))
         assert d['started'] == 'False' and d['level'] == 1 and not out  # none of them started it
         good_t = t[0]
         pose.publish(cv.pose_msg(good_t / SEC, [0.3, -0.2]))
         assert probe.spin_until(lambda: out, 10), 'the valid pose did not start the trajectory'
         advance(1.5)
-        d = _last_diag(probe, diag, 'trajectory', lambda d: d['started'] == 'True')
+        d = wait_diagnostics(probe, diag, 'trajectory', lambda d: d['started'] == 'True')
         assert d['bad_pose_messages'] == str(len(bad)) and d['start_time_s'] == f'{good_t / SEC:.9f}'
         # The circle starts at the valid pose: the desired point at the start time is it.
         from auvms_control.trajectory import sampler_from_msg
