@@ -157,15 +157,6 @@ def warm_up(cfg: ControllerConfig) -> None:
         ctrl.update(t, q, np.zeros(len(q)), zero, zero, zero)
 
 
-def carry_state(old: TaskSpaceController, new: TaskSpaceController) -> None:
-    """Continue ``old``'s run with ``new``'s parameters: integrators, estimator state, time, last output."""
-    for attr in ('heading', 'integral', 't_prev', 'last', 'stats'):
-        setattr(new, attr, getattr(old, attr))
-    if new.params.has_estimator and old.params.has_estimator:
-        for attr in ('initial', 'eta', 'eta_dot', 'tau_hat'):
-            setattr(new.estimator, attr, getattr(old.estimator, attr))
-
-
 # --- the node -----------------------------------------------------------------------------------------------------
 
 class ControllerNode(Node):
@@ -243,7 +234,7 @@ class ControllerNode(Node):
         self.cfg = cfg
         if any(n.startswith('controller.') for n in names):
             new = TaskSpaceController(cfg.controller, cfg.plant)
-            carry_state(old, new)
+            new.continue_from(old)  # the one place a run is carried over (integrators, estimator, counters)
             self.ctrl = new
         self.get_logger().info(f'parameters changed: {", ".join(sorted(names))}')
 

@@ -1,6 +1,6 @@
 """Environment and process handling for the ROS processes this project starts (launcher, demo, tests).
 
-Policy (SPEC §5): DDS discovery stays on this host. Every child gets
+Policy: DDS discovery stays on this host. Every child gets
 `ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST` unless the user chose a range, and a `ROS_DOMAIN_ID` when the
 caller gives one (tests give each run its own). No rclpy here: this module only builds environments and
 starts/stops processes, so it is usable before (and without) a ROS context.
@@ -157,8 +157,8 @@ class NodeProcess:
         return self.popen.poll() is None
 
     def wait(self, timeout=None):
-        """Exit code; raises subprocess.TimeoutExpired if still running after `timeout` s."""
-        rc = self.popen.wait(timeout)
+        """Exit code; raises subprocess.TimeoutExpired if still running after `timeout` s (x time_scale())."""
+        rc = self.popen.wait(None if timeout is None else scaled(timeout))
         self._close()
         return rc
 
@@ -220,10 +220,46 @@ def start_node(target, *args, env=None, domain_id=None, prog=None, **kwargs):
     return NodeProcess(argv, env=ros_environment(env, domain_id), **kwargs)
 
 
+# --- deadlines that hold on a slower machine ---------------------------------------------------------------------
+
+TIME_SCALE_VAR = 'AUVMS_TIME_SCALE'
+# sum(range(10000)), best of a few, on the machine the deadlines in this project were set on (µs)
+REFERENCE_WORKLOAD_US = 150.0
+MAX_TIME_SCALE = 10.0
+
+
+def measure_time_scale() -> float:
+    """How many times slower this machine runs plain Python than the one the deadlines were set on (>= 1,
+    <= MAX_TIME_SCALE). Best of several short runs: a loaded machine measures as slow as it is."""
+    best = min(_workload_s() for _ in range(20)) * 1e6
+    return min(MAX_TIME_SCALE, max(1.0, best / REFERENCE_WORKLOAD_US))
+
+
+def _workload_s() -> float:
+    t = time.perf_counter()
+    sum(range(10000))
+    return time.perf_counter() - t
+
+
+def time_scale() -> float:
+    """The factor every deadline is multiplied by: AUVMS_TIME_SCALE (the test session measures it once at its
+    start and passes it on to every process), else 1."""
+    try:
+        value = float(os.environ.get(TIME_SCALE_VAR, '') or 1.0)
+    except ValueError:
+        return 1.0
+    return value if value >= 1.0 else 1.0
+
+
+def scaled(seconds: float) -> float:
+    """A deadline of ``seconds`` on the reference machine, here."""
+    return seconds * time_scale()
+
+
 def wait_for(predicate, timeout, interval=0.05):
-    """Poll `predicate()` until it is true or `timeout` s passed; returns its last value. For waiting on
-    a process's output in tests and the launcher (a deadline, not a speed measurement)."""
-    deadline = time.monotonic() + timeout
+    """Poll `predicate()` until it is true or `timeout` s (x time_scale()) passed; returns its last value. For
+    waiting on a process's output in tests and the launcher (a deadline, not a speed measurement)."""
+    deadline = time.monotonic() + scaled(timeout)
     while True:
         value = predicate()
         if value or time.monotonic() >= deadline:

@@ -6,12 +6,15 @@ subscriber acknowledged them and prints DONE with the counts.
 """
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
 import time
 
 import pytest
+
+from auvms_control.rosenv import scaled, wait_for
 
 ROS_PREFIX = '/rec_test'
 # topic -> (type, publisher QoS as (reliability, durability, depth)); the latched one is published once.
@@ -61,6 +64,7 @@ def publisher_main(argv):
     parser.add_argument('--wait-for', nargs='*', default=list(TOPICS),
                         help='topics that must have a subscriber before publishing starts (TOPIC or TOPIC=N '
                              'for at least N subscribers)')
+    parser.add_argument('--go-file', help='after the match, wait until this file exists before publishing')
     args = parser.parse_args(argv)
     stop = []
     signal.signal(signal.SIGINT, lambda *_: stop.append(1))
@@ -85,6 +89,8 @@ def publisher_main(argv):
             return 1
         time.sleep(0.05)
     print('MATCHED', flush=True)
+    while args.go_file and not os.path.exists(args.go_file) and not stop:
+        time.sleep(0.01)
     sent = {t: 0 for t in pubs}
     period = 1.0 / args.rate
     start = time.monotonic()
@@ -116,7 +122,7 @@ pytestmark = pytest.mark.ros
 
 
 def _wait_line(proc, prefix, timeout=30.0):
-    deadline = time.monotonic() + timeout
+    deadline = time.monotonic() + scaled(timeout)
     while time.monotonic() < deadline:
         for line in proc.output()[0].splitlines():
             if line.startswith(prefix):
@@ -129,16 +135,18 @@ def _wait_line(proc, prefix, timeout=30.0):
 
 
 def _wait_for_log(proc, text, timeout=30.0):
-    deadline = time.monotonic() + timeout
+    deadline = time.monotonic() + scaled(timeout)
     while text not in proc.output()[1]:
         assert proc.running() and time.monotonic() < deadline, proc.output()
         time.sleep(0.05)
 
 
-def start_publisher(spawn, count, rate=200.0, name='publisher', wait_for=None):
+def start_publisher(spawn, count, rate=200.0, name='publisher', wait_for=None, go_file=None):
     argv = [sys.executable, __file__, 'publish', '--count', count, '--rate', rate]
     if wait_for is not None:
         argv += ['--wait-for', *wait_for]
+    if go_file is not None:
+        argv += ['--go-file', go_file]
     proc = spawn(argv, name=name)
     _wait_line(proc, 'READY')
     return proc
@@ -209,7 +217,10 @@ def test_records_every_message_and_finalizes_on_sigint(spawn, tmp_path):
         for status in d.status:
             if status.name.endswith('recorder'):
                 values = {kv.key: kv.value for kv in status.values}
-                counts.append(int(values[f'{ROS_PREFIX}/odom']))
+                # Every topic it subscribes to is listed (0 included); one not discovered yet is absent.
+                if f'{ROS_PREFIX}/odom' in values:
+                    counts.append(int(values[f'{ROS_PREFIX}/odom']))
+                assert values['dropped_samples'] == '0'
     assert counts and counts == sorted(counts) and 0 < counts[-1] <= n
     # The counts are logged at exit.
     err = rec.output()[1]
@@ -277,12 +288,69 @@ def test_sigkill_after_a_pause_loses_nothing(spawn, tmp_path):
     pub = start_publisher(spawn, 200)
     rec = start_recorder(spawn, out, '-p', 'max_chunk_age:=0.3')
     _wait_line(pub, 'DONE', timeout=60)
-    time.sleep(1.5)  # > max_chunk_age + the 0.15 s poll period, with room for a loaded machine
+    # Nothing is published any more: the file must come to hold every message by itself (the age bound), while
+    # the recorder still runs; then a SIGKILL loses nothing.
+    def complete():
+        try:
+            reader = read_recoverable(out)
+        except Exception:  # noqa: BLE001 - not even a header yet
+            return False
+        return {t: reader.topics[t].count if t in reader.topics else 0 for t in TOPICS} == {t: 200 for t in TOPICS}
+    assert wait_for(complete, 30), 'the open chunk never reached the disk'
     rec.popen.send_signal(signal.SIGKILL)
     rec.wait(timeout=10)
     reader = read_recoverable(out)
     assert reader.recovered
     assert {t: reader.topics[t].count for t in TOPICS} == {t: 200 for t in TOPICS}
+
+
+def test_listed_topics_are_recorded_from_the_first_message_and_drops_are_counted(spawn, tmp_path):
+    """topics + types: subscribed before any publisher exists, and 'every listed topic has a publisher' says when
+    the publisher is matched. A recorder that is stopped (SIGSTOP, as if starved of CPU) while a shallow writer
+    (depth 10) publishes a burst loses samples: the publication sequence numbers count each one, so recorded +
+    dropped == published, on /diagnostics and in the summary."""
+    from auvms_sim.bag import BagReader
+    out = tmp_path / 'listed.mcap'
+    topic, typ = f'{ROS_PREFIX}/odom', TOPICS[f'{ROS_PREFIX}/odom'][0]
+    rec = start_recorder(spawn, out, '-p', f'topics:=["{topic}", "/diagnostics"]',
+                         '-p', f'types:=["{typ}", "diagnostic_msgs/msg/DiagnosticArray"]',
+                         '-p', 'queue_depth:=10', '-p', 'diagnostics_period:=0.2')
+    _wait_for_log(rec, f'recording {topic} [{typ}] (reliable)')
+    go = tmp_path / 'go'
+    n = 600
+    pub = start_publisher(spawn, n, rate=5000.0, wait_for=[topic], go_file=go)
+    _wait_line(pub, 'MATCHED', timeout=60)
+    _wait_for_log(rec, 'every listed topic has a publisher (2 topics)', timeout=60)
+    rec.popen.send_signal(signal.SIGSTOP)
+    try:
+        go.touch()
+        _wait_line(pub, f'PUBLISHED {n}', timeout=60)
+    finally:
+        rec.popen.send_signal(signal.SIGCONT)
+    _wait_line(pub, 'DONE', timeout=60)
+    def diagnosed():  # a /diagnostics after the catch-up, in the bag (chunks reach the disk within 1 s)
+        from auvms_sim.bag import read_recoverable
+        try:
+            r = read_recoverable(out)
+            return any(int({kv.key: kv.value for kv in st.values}.get('dropped_samples', 0)) > 0
+                       for _, d in r.decoded_messages(['/diagnostics']) for st in d.status)
+        except Exception:  # noqa: BLE001 - the file has no complete chunk yet
+            return False
+    assert wait_for(diagnosed, 30), 'no /diagnostics with the dropped samples'
+    rec.popen.send_signal(signal.SIGINT)
+    assert rec.wait(timeout=20) == 0
+    reader = BagReader(out)
+    count = reader.topics[topic].count
+    err = rec.output()[1]
+    m = re.search(rf'  {re.escape(topic)}: (\d+) \(sequence (\d+)\.\.(\d+), (\d+) dropped\)', err)
+    assert m, err
+    recorded, first, last, dropped = map(int, m.groups())
+    assert recorded == count and last == n
+    assert dropped > 0 and recorded + dropped == last - first + 1, (recorded, first, last, dropped)
+    assert f'{dropped} dropped samples' in err
+    # the recorded messages are the ones numbered first..last minus the dropped ones, in order
+    seen = [d.header.stamp.sec for _, d in reader.decoded_messages([topic])]
+    assert seen == sorted(seen) and len(seen) == count
 
 
 if __name__ == '__main__':
