@@ -27,8 +27,9 @@ from typing import Sequence
 
 import numpy as np
 
-from .conversions import (BASE_LINK, JOINT_NAMES, NS, WORLD, MessageError, arm_from_fields, command_from_fields,
-                          joint_state_to_arm, odometry_to_vehicle, parse_command, split_ns, vehicle_from_fields)
+from .conversions import (BASE_LINK, JOINT_NAMES, NS, WORLD, MessageError, arm_from_fields,
+                          command_from_fields, float_array_command, float_command, joint_state_to_arm,
+                          odometry_to_vehicle, parse_command, split_ns, vehicle_from_fields, wrench_from_fields)
 
 HEADER = b'\x00\x01\x00\x00'  # CDR, little-endian, no options
 _U32 = struct.Struct('<I')
@@ -181,6 +182,25 @@ def clock_cdr(ns: int) -> bytes:
     return HEADER + _STAMP.pack(*split_ns(ns))
 
 
+class Float64ArrayWriter:
+    """std_msgs/Float64MultiArray of n values with an empty layout (no dimensions, data_offset 0): what
+    ros2_control's forward command controllers read (the data in their joints' order)."""
+
+    def __init__(self, n: int):
+        self.t = Template().u32(0).u32(0).double_seq(n)
+
+    def encode(self, values) -> bytes:
+        return self.t.encode(values)
+
+
+_F8 = struct.Struct('<d')
+
+
+def float64_cdr(value: float) -> bytes:
+    """std_msgs/Float64 (the double right after the header: offset 0 of the payload is 8-aligned)."""
+    return HEADER + _F8.pack(float(value))
+
+
 # --- reading: views of the fields the conversions check ----------------------------------------------------------
 
 class _Reader:
@@ -267,6 +287,48 @@ def read_odometry(data, what: str = 'odom') -> SimpleNamespace:
     return SimpleNamespace(header=header, child_frame_id=child,
                            pose=SimpleNamespace(pose=pose, covariance=v[7:43]),
                            twist=SimpleNamespace(twist=twist, covariance=v[49:85]))
+
+
+def read_float64_array(data, what: str) -> SimpleNamespace:
+    """A std_msgs/Float64MultiArray: layout.dim (label, size, stride each), layout.data_offset, data."""
+    r = _Reader(data, what)
+    n = r.u32()
+    if n > len(r.buf):  # each dimension takes at least 13 bytes: a count this large is garbage
+        raise MessageError(f'{what}: {n} dimensions cannot fit in {len(r.buf)} bytes')
+    dims = []
+    for _ in range(n):
+        label = r.string()
+        dims.append(SimpleNamespace(label=label, size=r.u32(), stride=r.u32()))
+    offset = r.u32()
+    return SimpleNamespace(layout=SimpleNamespace(dim=dims, data_offset=offset), data=r.double_seq())
+
+
+def read_float64(data, what: str) -> float:
+    """A std_msgs/Float64's data."""
+    return float(_Reader(data, what).doubles(1)[0])
+
+
+def read_wrench(data, what: str) -> SimpleNamespace:
+    """A geometry_msgs/WrenchStamped: header, wrench.force, wrench.torque."""
+    r = _Reader(data, what)
+    header = r.header()
+    v = r.doubles(6).tolist()
+    return SimpleNamespace(header=header, wrench=SimpleNamespace(force=_xyz(v[0:3]), torque=_xyz(v[3:6])))
+
+
+def _deserialize(data, msg_type, what: str):
+    """rclpy's deserialize_message, for a message in an encapsulation the readers here do not take (big-endian
+    CDR from another machine's middleware); MessageError when rclpy cannot read it either."""
+    from rclpy.serialization import deserialize_message
+    try:
+        return deserialize_message(bytes(data), msg_type)
+    except Exception as exc:  # noqa: BLE001 - rclpy raises RMWError/RuntimeError/TypeError: one refusal
+        raise MessageError(f'{what}: not a readable CDR message ({type(exc).__name__})') from None
+
+
+def _foreign_encapsulation(data) -> bool:
+    """CDR big-endian (00 00): read by rclpy instead (the readers here read little-endian only)."""
+    return len(data) >= 4 and data[0] == 0 and data[1] == 0
 
 
 class TrajectoryWriter:
@@ -391,32 +453,99 @@ class CommandReader:
     def read(self, data) -> tuple[int, np.ndarray]:
         got = self.match.slots(data)
         if got is None:
+            if _foreign_encapsulation(data):
+                from sensor_msgs.msg import JointState
+                return parse_command(_deserialize(data, JointState, self.what), self.names, self.what)
             return parse_command(read_joint_state(data, self.what), self.names, self.what)
         return command_from_fields(_stamp(got[0]), got[1], self.what)
 
 
 class ArmReader:
-    """conversions.joint_state_to_arm(read_joint_state(data)), fast for the simulator's joint_states layout."""
+    """conversions.joint_state_to_arm(read_joint_state(data), names, require_velocity): fast for the simulator's
+    joint_states layout with these names (JointStateWriter(names): position, velocity and effort of exactly those
+    joints, in that order); any other layout (other joints beside them, another order, no velocity, rclpy's bytes)
+    takes the general path, with the same checks and result."""
 
-    def __init__(self):
-        self.match = _Match(JointStateWriter(JOINT_NAMES).t)
+    def __init__(self, names: Sequence[str] = JOINT_NAMES, require_velocity: bool = True):
+        self.names, self.require_velocity = tuple(names), require_velocity
+        self.match = _Match(JointStateWriter(self.names).t)
 
-    def read(self, data) -> tuple[int, np.ndarray, np.ndarray]:
+    def read(self, data) -> tuple[int, np.ndarray, np.ndarray | None]:
         got = self.match.slots(data)
         if got is None:
-            return joint_state_to_arm(read_joint_state(data))
+            if _foreign_encapsulation(data):
+                from sensor_msgs.msg import JointState
+                msg = _deserialize(data, JointState, 'joint_states')
+            else:
+                msg = read_joint_state(data)
+            return joint_state_to_arm(msg, self.names, self.require_velocity)
         return arm_from_fields(_stamp(got[0]), got[1], got[2])
 
 
 class VehicleReader:
-    """conversions.odometry_to_vehicle(read_odometry(data)), fast for the simulator's odom layout."""
+    """conversions.odometry_to_vehicle(read_odometry(data), frames): fast for the simulator's odom layout in
+    these frames, the general path for any other (with the same checks, the frames' included)."""
 
-    def __init__(self):
-        self.match = _Match(OdometryWriter().t)
+    def __init__(self, frame_id: str = WORLD, child_frame_id: str = BASE_LINK):
+        self.frames = (frame_id, child_frame_id)
+        self.match = _Match(OdometryWriter(frame_id, child_frame_id).t)
 
     def read(self, data) -> tuple[int, np.ndarray, np.ndarray]:
         got = self.match.slots(data)
         if got is None:
-            return odometry_to_vehicle(read_odometry(data))
+            if _foreign_encapsulation(data):
+                from nav_msgs.msg import Odometry
+                return odometry_to_vehicle(_deserialize(data, Odometry, 'odom'), self.frames)
+            return odometry_to_vehicle(read_odometry(data), self.frames)
         v = got[1].tolist()
         return vehicle_from_fields(_stamp(got[0]), (v[0], v[1]), (v[3], v[4], v[5], v[6]), (v[43], v[44], v[48]))
+
+
+class Float64ArrayReader:
+    """conversions.float_array_command(read_float64_array(data).data, n): a Float64MultiArray command (fast for the
+    empty layout our controller sends)."""
+
+    def __init__(self, n: int, what: str):
+        self.n, self.what = n, what
+        self.match = _Match(Float64ArrayWriter(n).t)
+
+    def read(self, data) -> np.ndarray:
+        got = self.match.slots(data)
+        if got is not None:
+            return float_array_command(got[0], self.n, self.what)
+        if _foreign_encapsulation(data):
+            from std_msgs.msg import Float64MultiArray
+            values = _deserialize(data, Float64MultiArray, self.what).data
+        else:
+            values = read_float64_array(data, self.what).data
+        return float_array_command(values, self.n, self.what)
+
+
+class Float64Reader:
+    """conversions.float_command of a std_msgs/Float64 (one thruster)."""
+
+    def __init__(self, what: str):
+        self.what = what
+
+    def read(self, data) -> float:
+        if _foreign_encapsulation(data):
+            from std_msgs.msg import Float64
+            return float_command(_deserialize(data, Float64, self.what).data, self.what)
+        return float_command(read_float64(data, self.what), self.what)
+
+
+class WrenchReader:
+    """conversions.wrench_from_fields of a geometry_msgs/WrenchStamped body-wrench command in ``base_frame``."""
+
+    def __init__(self, base_frame: str, what: str):
+        self.base_frame, self.what = base_frame, what
+
+    def read(self, data) -> tuple[int, np.ndarray]:
+        if _foreign_encapsulation(data):
+            from geometry_msgs.msg import WrenchStamped
+            msg = _deserialize(data, WrenchStamped, self.what)
+        else:
+            msg = read_wrench(data, self.what)
+        w = msg.wrench
+        return wrench_from_fields(msg.header.stamp, msg.header.frame_id, (w.force.x, w.force.y, w.force.z),
+                                  (w.torque.x, w.torque.y, w.torque.z), self.base_frame, self.what)

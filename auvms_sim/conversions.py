@@ -7,10 +7,19 @@ property-based one) can feed it directly.
 Conventions (docs/topics, REP-103/105): frames ``world`` (x forward/east-ish, z up, planar) and ``base_link``;
 odometry twist in base_link (u, v, r); times are integer nanoseconds on the wire, so that a command can be
 paired with the state it answers by exact equality of stamps.
+
+How auvms plugs into another robot stack (``Interface``, shared by the simulator and the controller: the same
+top-level parameters in one params file configure both ends alike): the arm's joint names, the thruster names,
+the frame names, and the command convention of the thrusters and of the joints (JointState effort, a
+Float64MultiArray as ros2_control's forward command controllers take, one Float64 per thruster as Gazebo's
+thruster plugin takes, or a body wrench for stacks with their own allocation). docs/integration.md says which
+values suit which stack.
 """
 from __future__ import annotations
 
 import math
+import re
+from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
@@ -29,9 +38,115 @@ JOINT_NAMES = ('joint1', 'joint2')
 THRUSTER_NAMES = ('thruster_1', 'thruster_2', 'thruster_3', 'thruster_4')
 NS = 1_000_000_000
 
+# Command conventions (the ``thruster_command_type`` / ``joint_command_type`` parameters). Only ``joint_state``
+# (and ``wrench``, a WrenchStamped, for the thrusters) carries a stamp that answers a state, so only they can make
+# the lockstep handshake (the nodes refuse the others with lockstep / sync stamp at start).
+THRUSTER_COMMAND_TYPES = ('joint_state', 'float64_multi_array', 'float64_per_thruster', 'wrench')
+STAMPED_THRUSTER_COMMANDS = ('joint_state', 'wrench')
+JOINT_COMMAND_TYPES = ('joint_state', 'float64_multi_array')
+THRUSTER_TOPIC = 'cmd/thrusters'       # joint_state, float64_multi_array; the prefix of float64_per_thruster
+JOINT_TOPIC = 'cmd/joint_torques'
+WRENCH_TOPIC = 'cmd/wrench'            # wrench (geometry_msgs/WrenchStamped in base_frame)
+
 
 class MessageError(ValueError):
     """A message that cannot be used (the reason says why); the node refuses it and counts it."""
+
+
+# --- the interface to a robot stack (names, frames, command conventions) ------------------------------------------
+
+@dataclass(frozen=True)
+class Interface:
+    """Names, frames and command conventions of the topics the simulator and the controller exchange (top-level
+    ROS parameters of both nodes; ``interface_from_dict`` checks them)."""
+    joint_names: tuple = JOINT_NAMES
+    thruster_names: tuple = THRUSTER_NAMES
+    world_frame: str = WORLD
+    base_frame: str = BASE_LINK
+    thruster_command_type: str = 'joint_state'
+    joint_command_type: str = 'joint_state'
+    thruster_topics: tuple = ()  # float64_per_thruster: one topic per thruster; () = THRUSTER_TOPIC/<name>
+
+    def per_thruster_topics(self) -> tuple:
+        return self.thruster_topics or tuple(f'{THRUSTER_TOPIC}/{n}' for n in self.thruster_names)
+
+    def stamped_commands(self) -> bool:
+        """Both commands carry a header stamp (JointState, or WrenchStamped for the thrusters): what the lockstep
+        handshake needs (a command answers the state whose stamp it carries)."""
+        return self.thruster_command_type in STAMPED_THRUSTER_COMMANDS and self.joint_command_type == 'joint_state'
+
+
+INTERFACE_KEYS = ('joint_names', 'thruster_names', 'world_frame', 'base_frame', 'thruster_command_type',
+                  'joint_command_type', 'thruster_topics')
+# As ROS parameters: string arrays stay strings (nodeutil.defaults_of would make every list a list of floats).
+# thruster_topics' default [] is declared as an (empty) byte array by rclpy; a list of names overrides it.
+INTERFACE_DEFAULTS = {'joint_names': list(JOINT_NAMES), 'thruster_names': list(THRUSTER_NAMES),
+                      'world_frame': WORLD, 'base_frame': BASE_LINK, 'thruster_command_type': 'joint_state',
+                      'joint_command_type': 'joint_state', 'thruster_topics': []}
+INTERFACE_DOCS = {
+    'joint_names': "the arm's joints in joint_states and in the joint command, base to tip",
+    'thruster_names': 'the thrusters, in the order of the thrusters.* geometry',
+    'world_frame': 'frame id of odom (pose), end_effector/pose, trajectory and the controller/* vectors',
+    'base_frame': 'frame id of the vehicle body: odom child_frame_id (twist), the body wrench',
+    'thruster_command_type': 'joint_state (JointState effort, N; lockstep) | float64_multi_array '
+                             '(Float64MultiArray, N, thruster_names order) | float64_per_thruster (Float64 N on '
+                             'thruster_topics, default cmd/thrusters/<name>) | wrench (WrenchStamped on cmd/wrench, '
+                             'base_frame)',
+    'joint_command_type': 'joint_state (JointState effort, N m; lockstep) | float64_multi_array '
+                          '(Float64MultiArray, N m, joint_names order)',
+    'thruster_topics': 'float64_per_thruster: one topic per thruster (thruster_names order); [] = '
+                       'cmd/thrusters/<name>',
+}
+_FRAME = re.compile(r'^[A-Za-z0-9_][A-Za-z0-9_./-]*$')
+_TOPIC = re.compile(r'^[~/]?[A-Za-z_][A-Za-z0-9_]*(/[A-Za-z_][A-Za-z0-9_]*)*$')
+
+
+def _names(key: str, value, n: int | None, pattern, what: str) -> tuple:
+    from .params import ParamError
+    if isinstance(value, (str, bytes)) or not hasattr(value, '__len__'):
+        raise ParamError(key, f'expected a list of {what}, got {type(value).__name__} {value!r}')
+    values = list(value)
+    if n is not None and len(values) != n:
+        raise ParamError(key, f'expected {n} {what}, got {len(values)}')
+    for v in values:
+        if not isinstance(v, str) or not pattern.match(v):
+            raise ParamError(key, f'{v!r} is not a valid {what[:-1]}')
+    if len(set(values)) != len(values):
+        raise ParamError(key, f'names must be distinct, got {values}')
+    return tuple(values)
+
+
+def interface_from_dict(data: dict, n_thrusters: int = len(THRUSTER_NAMES)) -> Interface:
+    """The Interface of a node's (nested) parameters; missing keys take the defaults, a bad value is a ParamError
+    naming the key. ``n_thrusters``: how many thrusters the geometry has (thruster_names must name each)."""
+    from .params import ParamError
+    d = {k: data[k] for k in INTERFACE_KEYS if k in data}
+    out = {}
+    if 'joint_names' in d:
+        out['joint_names'] = _names('joint_names', d['joint_names'], len(JOINT_NAMES), _FRAME, 'joint names')
+    if 'thruster_names' in d or n_thrusters != len(THRUSTER_NAMES):
+        out['thruster_names'] = _names('thruster_names', d.get('thruster_names', THRUSTER_NAMES), n_thrusters,
+                                       _FRAME, 'thruster names')
+    for key in ('world_frame', 'base_frame'):
+        if key in d:
+            v = d[key]
+            if not isinstance(v, str) or not _FRAME.match(v):
+                # (tf2 refuses frame ids with a leading '/'; an empty one names no frame)
+                raise ParamError(key, f'expected a frame id (letters, digits, _ . / -, no leading /), got {v!r}')
+            out[key] = v
+    if d.get('world_frame', WORLD) == d.get('base_frame', BASE_LINK):
+        raise ParamError('base_frame', f'must differ from world_frame ({d.get("world_frame", WORLD)!r})')
+    for key, choices in (('thruster_command_type', THRUSTER_COMMAND_TYPES), ('joint_command_type',
+                                                                             JOINT_COMMAND_TYPES)):
+        if key in d:
+            v = d[key]
+            if v not in choices:
+                raise ParamError(key, f'must be one of {", ".join(choices)}; got {v!r}')
+            out[key] = v
+    if 'thruster_topics' in d and len(d['thruster_topics']):
+        n = len(out.get('thruster_names', THRUSTER_NAMES))
+        out['thruster_topics'] = _names('thruster_topics', d['thruster_topics'], n, _TOPIC, 'topic names')
+    return Interface(**out)
 
 
 # --- time -------------------------------------------------------------------------------------------------------
@@ -181,13 +296,24 @@ def end_effector_msg(t: float, q: Sequence[float], mu: Sequence[float]) -> PoseS
 
 # --- world -> controller: states ------------------------------------------------------------------------------------
 
-def odometry_to_vehicle(msg: Odometry) -> tuple[int, np.ndarray, np.ndarray]:
+def odometry_to_vehicle(msg: Odometry, frames: tuple[str, str] | None = None) -> tuple[int, np.ndarray, np.ndarray]:
     """(stamp ns, [x, y, psi] with psi in (-pi, pi], nu = [u, v, r]) of an Odometry; MessageError if unusable
-    (not finite, not a unit quaternion, beyond the MAX_* plausibility bounds, a bad stamp)."""
+    (not finite, not a unit quaternion, beyond the MAX_* plausibility bounds, a bad stamp; with ``frames`` =
+    (world frame, base frame): a frame_id / child_frame_id other than those, or empty)."""
+    if frames is not None:
+        check_frames(msg.header.frame_id, msg.child_frame_id, frames)
     p, o = msg.pose.pose.position, msg.pose.pose.orientation
     tw = msg.twist.twist
     return vehicle_from_fields(msg.header.stamp, (p.x, p.y), (o.x, o.y, o.z, o.w),
                                (tw.linear.x, tw.linear.y, tw.angular.z))
+
+
+def check_frames(frame_id: str, child_frame_id: str, frames: tuple[str, str]) -> None:
+    """MessageError unless an odometry's frames are (world frame, base frame); an empty one is taken for the
+    configured frame (a sender that leaves it unset), any other name is a pose or twist in another frame."""
+    for got, want, what in ((frame_id, frames[0], 'frame_id'), (child_frame_id, frames[1], 'child_frame_id')):
+        if got and got != want:
+            raise MessageError(f'odom {what} {got!r}, expected {want!r} (world_frame / base_frame parameters)')
 
 
 def vehicle_from_fields(stamp, xy, quaternion, twist) -> tuple[int, np.ndarray, np.ndarray]:
@@ -206,16 +332,21 @@ def vehicle_from_fields(stamp, xy, quaternion, twist) -> tuple[int, np.ndarray, 
     return stamp, np.array([xy[0], xy[1], psi]), np.array(twist, dtype=float)
 
 
-def _by_name(msg_names, values, wanted: Sequence[str], field: str, what: str) -> np.ndarray:
-    """``values`` reordered as ``wanted`` (by the message's names); MessageError for lengths and names (the caller
-    checks the numbers)."""
-    if len(values) != len(msg_names):
-        raise MessageError(f'{what}: {len(msg_names)} names but {len(values)} {field} values')
+def _name_index(msg_names, what: str) -> dict:
     index = {}
     for i, n in enumerate(msg_names):
         if n in index:
             raise MessageError(f'{what}: name {n!r} given twice')
         index[n] = i
+    return index
+
+
+def _by_name(msg_names, values, wanted: Sequence[str], field: str, what: str) -> np.ndarray:
+    """``values`` reordered as ``wanted`` (by the message's names); MessageError for lengths and names (the caller
+    checks the numbers). A command: every name must be one of ``wanted``."""
+    if len(values) != len(msg_names):
+        raise MessageError(f'{what}: {len(msg_names)} names but {len(values)} {field} values')
+    index = _name_index(msg_names, what)
     unknown = sorted(set(index) - set(wanted))
     if unknown:
         raise MessageError(f'{what}: unknown name(s) {", ".join(map(repr, unknown))} '
@@ -226,19 +357,40 @@ def _by_name(msg_names, values, wanted: Sequence[str], field: str, what: str) ->
     return np.array([float(values[index[n]]) for n in wanted])
 
 
-def joint_state_to_arm(msg: JointState) -> tuple[int, np.ndarray, np.ndarray]:
-    """(stamp ns, [theta1, theta2], [theta1_dot, theta2_dot]) of the arm's JointState (names in any order)."""
-    pos = _by_name(msg.name, msg.position, JOINT_NAMES, 'position', 'joint_states')
-    vel = _by_name(msg.name, msg.velocity, JOINT_NAMES, 'velocity', 'joint_states')
+def arm_values(msg_names, position, velocity, wanted: Sequence[str] = JOINT_NAMES, require_velocity: bool = True,
+               what: str = 'joint_states'):
+    """(position, velocity or None) of the joints ``wanted`` from a JointState's arrays, as a driver sends them:
+    other joints beside them (a gripper, another robot) and any order are fine; a name given twice, a wanted one
+    missing, or an array whose length is not the names' are refused (MessageError). An empty velocity is allowed
+    unless ``require_velocity`` (None: the caller estimates it)."""
+    if len(position) != len(msg_names):
+        raise MessageError(f'{what}: {len(msg_names)} names but {len(position)} position values')
+    has_velocity = len(velocity) > 0 or require_velocity
+    if has_velocity and len(velocity) != len(msg_names):
+        raise MessageError(f'{what}: {len(msg_names)} names but {len(velocity)} velocity values')
+    index = _name_index(msg_names, what)
+    missing = [n for n in wanted if n not in index]
+    if missing:
+        raise MessageError(f'{what}: missing {", ".join(missing)} (has {", ".join(map(repr, index)) or "none"})')
+    at = [index[n] for n in wanted]
+    pos = np.array([float(position[i]) for i in at])
+    return pos, (np.array([float(velocity[i]) for i in at]) if has_velocity else None)
+
+
+def joint_state_to_arm(msg: JointState, names: Sequence[str] = JOINT_NAMES, require_velocity: bool = True):
+    """(stamp ns, [theta1, theta2], [theta1_dot, theta2_dot] or None) of the arm's joints ``names`` in a JointState
+    (any order, other joints ignored: arm_values); velocity None only without ``require_velocity``."""
+    pos, vel = arm_values(msg.name, msg.position, msg.velocity, names, require_velocity)
     return arm_from_fields(msg.header.stamp, pos, vel)
 
 
-def arm_from_fields(stamp, pos: np.ndarray, vel: np.ndarray) -> tuple[int, np.ndarray, np.ndarray]:
-    """The checks and result of joint_state_to_arm once the values are in JOINT_NAMES order."""
+def arm_from_fields(stamp, pos: np.ndarray, vel: np.ndarray | None) -> tuple[int, np.ndarray, np.ndarray | None]:
+    """The checks and result of joint_state_to_arm once the values are in the arm's order (vel None: not sent)."""
     _finite('joint_states position', pos)
-    _finite('joint_states velocity', vel)
     _in_range('joint_states position', pos, MAX_JOINT_ANGLE)
-    _in_range('joint_states velocity', vel, MAX_RATE)
+    if vel is not None:
+        _finite('joint_states velocity', vel)
+        _in_range('joint_states velocity', vel, MAX_RATE)
     return stamp_ns(stamp), pos, vel
 
 
@@ -278,6 +430,34 @@ def parse_command(msg: JointState, names: Sequence[str], what: str) -> tuple[int
 def command_from_fields(stamp, values: np.ndarray, what: str) -> tuple[int, np.ndarray]:
     """The checks and result of parse_command once the values are in the expected names' order."""
     _finite(f'{what} effort', values)
+    return stamp_ns(stamp), values
+
+
+def float_array_command(values, n: int, what: str) -> np.ndarray:
+    """The numbers of a std_msgs/Float64MultiArray command (ros2_control forward command controllers: the data in
+    the controller's joint order, the layout unused); MessageError unless exactly ``n`` finite values."""
+    if len(values) != n:
+        raise MessageError(f'{what}: {len(values)} values, expected {n}')
+    values = np.array(values, dtype=float)
+    _finite(what, values)
+    return values
+
+
+def float_command(value, what: str) -> float:
+    """A std_msgs/Float64 command (one thruster, Gazebo's thruster plugin style); MessageError if not finite."""
+    value = float(value)
+    _finite(what, (value,))
+    return value
+
+
+def wrench_from_fields(stamp, frame_id: str, force, torque, base_frame: str, what: str) -> tuple[int, np.ndarray]:
+    """(stamp ns, [X, Y, N]) of a geometry_msgs/WrenchStamped body-wrench command in ``base_frame`` (empty taken
+    for it); MessageError for another frame, a value not finite, a bad stamp. The out-of-plane components (Z, K, M)
+    are ignored: nothing in the planar plant can produce them."""
+    if frame_id and frame_id != base_frame:
+        raise MessageError(f'{what}: frame {frame_id!r}, expected {base_frame!r} (base_frame parameter)')
+    values = np.array([force[0], force[1], torque[2]], dtype=float)
+    _finite(what, values)
     return stamp_ns(stamp), values
 
 

@@ -10,12 +10,24 @@ Modes (parameter ``mode``):
 * ``free_run``: a wall timer advances one control period every 1 / (controller.rate * real_time_factor) s with
   the latest commands; a command older than ``command_timeout`` s of sim time is replaced by zero (said once).
 
-Commands are refused (never integrated) when they are not finite, have the wrong length, unknown or missing names
-or a bad stamp; stamped after the current state (``future_commands``), or before it (lockstep) / older than
-``command_timeout`` (free run) (``stale_commands``). Values beyond the actuator limits are clamped
-(``clamped_commands``). Each is counted on /diagnostics with a throttled warning. ``ground_truth/thrusters``
-carries the applied thrust. With ``duration`` > 0 (sim s) the node stops cleanly (exit 0) once the simulated
-time reaches it.
+Command conventions (``thruster_command_type``, ``joint_command_type``; conversions.Interface), as the
+controller's: JointState effort on ``cmd/thrusters`` / ``cmd/joint_torques`` (the default; the only one with
+the stamp lockstep needs), Float64MultiArray on the same names (ros2_control forward command controllers), one
+Float64 per thruster on ``thruster_topics`` (default ``cmd/thrusters/<name>``; Gazebo's thruster plugin), or a
+body wrench (WrenchStamped in base_frame) on ``cmd/wrench``, which the simulator allocates to its thrusters with
+the least-squares pseudo-inverse of its thruster matrix B (f = B^+ [X, Y, N], then clamped: the minimum-norm
+thrust that makes the wrench; auvms_sim does not use the controller's allocation, which depends on the
+controller package). The conventions without a stamp (Float64, Float64MultiArray) need ``mode: free_run``: a
+command counts as answering the current state and its age starts when it arrives; with float64_per_thruster the
+thrusters time out together (the oldest of their latest values counts). Names and frames of every topic:
+``joint_names``, ``thruster_names``, ``world_frame``, ``base_frame``.
+
+Commands are refused (never integrated) when they are not finite, have the wrong length, unknown or missing names,
+another frame (wrench) or a bad stamp; stamped after the current state (``future_commands``), or before it
+(lockstep) / older than ``command_timeout`` (free run) (``stale_commands``). Values beyond the actuator limits are
+clamped (``clamped_commands``). Each is counted on /diagnostics with a throttled warning.
+``ground_truth/thrusters`` carries the applied thrust. With ``duration`` > 0 (sim s) the node stops cleanly
+(exit 0) once the simulated time reaches it.
 """
 from __future__ import annotations
 
@@ -32,7 +44,9 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
+from geometry_msgs.msg import WrenchStamped
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64, Float64MultiArray
 from visualization_msgs.msg import MarkerArray
 
 from . import cdr
@@ -88,6 +102,7 @@ class SimulatorConfig:
     node: SimulatorNodeParams
     rate: float
     substeps: int   # plant steps per control period
+    iface: cv.Interface = cv.Interface()
 
 
 def build_config(data: dict) -> SimulatorConfig:
@@ -96,7 +111,16 @@ def build_config(data: dict) -> SimulatorConfig:
     node = from_dict(SimulatorNodeParams, {k: data[k] for k in data if k in SimulatorNodeParams.__annotations__})
     rate = data.get('controller', {}).get('rate', _controller_rate_default())
     rate = from_dict(_Rate, {'rate': rate}, 'controller.').rate
-    return SimulatorConfig(plant, node, rate, control_substeps(rate, plant.simulation.dt))
+    iface = cv.interface_from_dict(data, len(plant.thrusters.x))
+    if node.mode == 'lockstep' and not iface.stamped_commands():
+        # A lockstep step waits for the commands stamped with the current state: Float64 / Float64MultiArray have
+        # no stamp to answer it with.
+        bad = (f'thruster_command_type {iface.thruster_command_type}'
+               if iface.thruster_command_type not in cv.STAMPED_THRUSTER_COMMANDS
+               else f'joint_command_type {iface.joint_command_type}')
+        raise ParamError('mode', f'lockstep advances on commands stamped with the current state, and {bad} has no '
+                                 f'stamp: use mode free_run, or joint_state (thrusters: joint_state or wrench)')
+    return SimulatorConfig(plant, node, rate, control_substeps(rate, plant.simulation.dt), iface)
 
 
 @dataclass
@@ -115,6 +139,8 @@ def control_substeps(rate: float, dt: float) -> int:
 
 
 def frozen_reason(name: str) -> str | None:
+    if name in cv.INTERFACE_KEYS:
+        return 'cannot change at runtime: the topics are made with it at start (restart the simulator)'
     return start_only_reason(name, 'the plant', 'simulator')
 
 
@@ -122,6 +148,7 @@ def all_defaults() -> dict:
     d = defaults_of(PlantParams())
     d['controller.rate'] = _controller_rate_default()
     d.update(defaults_of(SimulatorNodeParams()))
+    d.update(cv.INTERFACE_DEFAULTS)
     return d
 
 
@@ -129,16 +156,22 @@ def all_docs() -> dict:
     d = field_docs(PlantParams)
     d['controller.rate'] = 'Hz, control rate: the simulator advances 1/rate per command'
     d.update(field_docs(SimulatorNodeParams))
+    d.update(cv.INTERFACE_DOCS)
     return d
 
 
-TOPICS = ('/clock [rosgraph_msgs/Clock] (out)', 'joint_states [sensor_msgs/JointState] (out)',
-          'odom [nav_msgs/Odometry] (out)', 'end_effector/pose [geometry_msgs/PoseStamped] (out)',
+TOPICS = ('/clock [rosgraph_msgs/Clock] (out)', 'joint_states [sensor_msgs/JointState: joint_names] (out)',
+          'odom [nav_msgs/Odometry: world_frame, twist in base_frame] (out)',
+          'end_effector/pose [geometry_msgs/PoseStamped] (out)',
           'ground_truth/odom, ground_truth/joint_states, ground_truth/end_effector/pose (out)',
           'ground_truth/thrusters [sensor_msgs/JointState: applied thrust N] (out)',
           'markers [visualization_msgs/MarkerArray] (out)', '/diagnostics [diagnostic_msgs/DiagnosticArray] (out)',
-          'cmd/thrusters [sensor_msgs/JointState: thruster_1..4 effort N] (in)',
-          'cmd/joint_torques [sensor_msgs/JointState: joint1, joint2 effort N m] (in)')
+          'cmd/thrusters [thruster_command_type joint_state: sensor_msgs/JointState effort N of thruster_names; '
+          'float64_multi_array: std_msgs/Float64MultiArray] (in)',
+          'cmd/thrusters/<name> or thruster_topics [std_msgs/Float64 N] (in, float64_per_thruster)',
+          'cmd/wrench [geometry_msgs/WrenchStamped, base_frame] (in, thruster_command_type wrench)',
+          'cmd/joint_torques [joint_command_type joint_state: sensor_msgs/JointState effort N m of joint_names; '
+          'float64_multi_array: std_msgs/Float64MultiArray] (in)')
 
 
 class SimulatorNode(Node):
@@ -181,21 +214,13 @@ class SimulatorNode(Node):
         self.pub_gt_thr = pub(JointState, 'ground_truth/thrusters', qos)  # the applied (lagged) thrust
         self.pub_markers = pub(MarkerArray, 'markers', qos)
         self.pub_diag = pub(DiagnosticArray, '/diagnostics', qos)
-        # Commands in order (a queue, not only the newest): in lockstep the answer of a state must be taken before
-        # anything the controller sends after it for the same stamp (its zero output after a state timeout) could
-        # replace it. A backlog costs little here (free run only keeps the latest; nothing is integrated per
-        # command).
-        # Raw: the bytes are read by auvms_sim.cdr (a few µs; an rclpy message object costs tens), then checked by
-        # the same conversions as a message object.
-        self.create_subscription(JointState, 'cmd/thrusters', self._on_thrusters, qos, raw=True)
-        self.create_subscription(JointState, 'cmd/joint_torques', self._on_joint_torques, qos, raw=True)
+        iface = self.iface = cfg.iface
+        self._subscribe_commands(iface, qos)
         # The loop's messages are written as CDR bytes (auvms_sim.cdr; test_cdr.py checks them against rclpy's).
-        self.wire_odom = cdr.OdometryWriter()
-        self.wire_arm = cdr.JointStateWriter(cv.JOINT_NAMES)
-        self.wire_pose = cdr.PoseWriter()
-        self.wire_thrust = cdr.JointStateWriter(cv.THRUSTER_NAMES, positions=False, velocities=False)
-        self.wire_commands = {'thrusters': cdr.CommandReader(cv.THRUSTER_NAMES, 'cmd/thrusters'),
-                              'joint_torques': cdr.CommandReader(cv.JOINT_NAMES, 'cmd/joint_torques')}
+        self.wire_odom = cdr.OdometryWriter(iface.world_frame, iface.base_frame)
+        self.wire_arm = cdr.JointStateWriter(iface.joint_names)
+        self.wire_pose = cdr.PoseWriter(iface.world_frame)
+        self.wire_thrust = cdr.JointStateWriter(iface.thruster_names, positions=False, velocities=False)
 
         self.counters = {'steps': 0, 'plant_steps': 0, 'refused_commands': 0, 'refused_thrusters': 0,
                          'refused_joint_torques': 0, 'stale_commands': 0, 'future_commands': 0,
@@ -255,21 +280,90 @@ class SimulatorNode(Node):
             self._warned_at[key] = now
             self.get_logger().warning(text)
 
-    def _on_thrusters(self, data):
-        self._on_command(data, 'thrusters', cv.THRUSTER_NAMES, 'cmd/thrusters')
+    def _subscribe_commands(self, iface: cv.Interface, qos):
+        """The command subscriptions of the chosen conventions. Commands in order (a queue, not only the newest): in
+        lockstep the answer of a state must be taken before anything the controller sends after it for the same
+        stamp (its zero output after a state timeout) could replace it. A backlog costs little here (free run only
+        keeps the latest; nothing is integrated per command). Raw: the bytes are read by auvms_sim.cdr (a few µs;
+        an rclpy message object costs tens), then checked by the same conversions as a message object."""
+        sub = self.create_subscription
+        n_thr = len(iface.thruster_names)
+        kind = iface.thruster_command_type
+        self.cmd_topics = {'thrusters': cv.THRUSTER_TOPIC, 'joint_torques': cv.JOINT_TOPIC}
+        if kind == 'joint_state':
+            reader = cdr.CommandReader(iface.thruster_names, cv.THRUSTER_TOPIC)
+            sub(JointState, cv.THRUSTER_TOPIC, lambda d: self._on_command(d, 'thrusters', reader.read), qos, raw=True)
+        elif kind == 'float64_multi_array':
+            fa = cdr.Float64ArrayReader(n_thr, cv.THRUSTER_TOPIC)
+            sub(Float64MultiArray, cv.THRUSTER_TOPIC,
+                lambda d: self._on_command(d, 'thrusters', lambda b: (None, fa.read(b))), qos, raw=True)
+        elif kind == 'float64_per_thruster':
+            self.thruster_values = np.zeros(n_thr)          # the latest (clamped) value of each thruster
+            self.thruster_seen = [None] * n_thr             # sim time each was last received
+            topics = iface.per_thruster_topics()
+            self.cmd_topics['thrusters'] = ', '.join(topics)
+            for i, topic in enumerate(topics):
+                sub(Float64, topic, lambda d, i=i, r=cdr.Float64Reader(topic): self._on_thruster_value(d, i, r),
+                    qos, raw=True)
+        else:  # wrench: allocated here by the least-squares pseudo-inverse of B (see the module docstring)
+            wr = cdr.WrenchReader(iface.base_frame, cv.WRENCH_TOPIC)
+            self.wrench_to_thrust = np.linalg.pinv(self.plant.B)
+            self.cmd_topics['thrusters'] = cv.WRENCH_TOPIC
 
-    def _on_joint_torques(self, data):
-        self._on_command(data, 'joint_torques', cv.JOINT_NAMES, 'cmd/joint_torques')
+            def read_wrench(data):
+                stamp, w = wr.read(data)
+                return stamp, self.wrench_to_thrust @ w
+            sub(WrenchStamped, cv.WRENCH_TOPIC, lambda d: self._on_command(d, 'thrusters', read_wrench), qos,
+                raw=True)
+        if iface.joint_command_type == 'joint_state':
+            jr = cdr.CommandReader(iface.joint_names, cv.JOINT_TOPIC)
+            sub(JointState, cv.JOINT_TOPIC, lambda d: self._on_command(d, 'joint_torques', jr.read), qos, raw=True)
+        else:
+            ja = cdr.Float64ArrayReader(len(iface.joint_names), cv.JOINT_TOPIC)
+            sub(Float64MultiArray, cv.JOINT_TOPIC,
+                lambda d: self._on_command(d, 'joint_torques', lambda b: (None, ja.read(b))), qos, raw=True)
 
-    def _on_command(self, data, key, names, topic):
+    def _refused(self, key, exc):
+        self.counters['refused_commands'] += 1
+        self.counters[f'refused_{key}'] += 1
+        self._warn(key, f'command refused (not integrated): {exc} '
+                        f'[{self.counters[f"refused_{key}"]} refused so far]')
+
+    def _limit(self, key):
+        return self.cfg.plant.thrusters.max_force if key == 'thrusters' else self.cfg.plant.motors.max_torque
+
+    def _clamped(self, key, values):
+        limit = self._limit(key)
+        values, beyond = cv.clamp(values, limit)
+        if beyond:
+            self.counters['clamped_commands'] += 1
+            self._warn(f'{key}_clamp', f'{self.cmd_topics[key]}: {beyond} value(s) beyond +-{limit:g}: clamped '
+                                       f'[{self.counters["clamped_commands"]} commands clamped so far]')
+        return values
+
+    def _on_thruster_value(self, data, i, reader):
+        """float64_per_thruster: one thruster's value; the thrusters' command is the latest value of each (zero for
+        one never received), received when the oldest of them was."""
         try:
-            stamp, values = self.wire_commands[key].read(data)
+            value = reader.read(data)
         except cv.MessageError as exc:
-            self.counters['refused_commands'] += 1
-            self.counters[f'refused_{key}'] += 1
-            self._warn(key, f'command refused (not integrated): {exc} '
-                            f'[{self.counters[f"refused_{key}"]} refused so far]')
+            self._refused('thrusters', exc)
             return
+        self.thruster_values[i] = self._clamped('thrusters', [value])[0]
+        self.thruster_seen[i] = self.plant.t
+        received = min(t for t in self.thruster_seen if t is not None)
+        self._accept_command('thrusters', self.stamp, self.thruster_values.copy(), received)
+
+    def _on_command(self, data, key, read):
+        """A command's bytes: read(data) -> (stamp ns, or None for a convention without one, values)."""
+        try:
+            stamp, values = read(data)
+        except cv.MessageError as exc:
+            self._refused(key, exc)
+            return
+        if stamp is None:  # no header: it answers the state it arrives in, its age counts from now
+            stamp = self.stamp
+        topic = self.cmd_topics[key]
         lockstep = self.cfg.node.mode == 'lockstep'
         if stamp > self.stamp:  # answers a state that was never published: a sender out of step, never integrated
             self.counters['future_commands'] += 1
@@ -284,17 +378,14 @@ class SimulatorNode(Node):
                 self._warn(f'{key}_stale', f'{topic}: command stamped {stamp / cv.NS:.3f} s answers a state older '
                                            f'than command_timeout: refused [{self.counters["stale_commands"]} so far]')
             return
-        limit = self.cfg.plant.thrusters.max_force if key == 'thrusters' else self.cfg.plant.motors.max_torque
-        values, beyond = cv.clamp(values, limit)
-        if beyond:
-            self.counters['clamped_commands'] += 1
-            self._warn(f'{key}_clamp', f'{topic}: {beyond} value(s) beyond +-{limit:g}: clamped '
-                                       f'[{self.counters["clamped_commands"]} commands clamped so far]')
+        self._accept_command(key, stamp, self._clamped(key, values), self.plant.t)
+
+    def _accept_command(self, key, stamp, values, received):
         self.latency.received(stamp, key)
-        self.cmd[key] = (stamp, values, self.plant.t)
+        self.cmd[key] = (stamp, values, received)
         if self.timed_out[key]:
             self.timed_out[key] = False
-            self.get_logger().info(f'{topic}: commands again')
+            self.get_logger().info(f'{self.cmd_topics[key]}: commands again')
         if self.cfg.node.mode == 'lockstep':
             self._lockstep_try_advance()
         elif self._observers_due and all(c is not None and c[0] == self.stamp for c in self.cmd.values()):
@@ -315,7 +406,8 @@ class SimulatorNode(Node):
             return
         self._publish_observers()  # of the state about to be left (see _publish_state)
         cmds = []
-        for key, n, topic in (('thrusters', 4, 'cmd/thrusters'), ('joint_torques', 2, 'cmd/joint_torques')):
+        for key, n in (('thrusters', len(self.iface.thruster_names)), ('joint_torques', len(self.iface.joint_names))):
+            topic = self.cmd_topics[key]
             c = self.cmd[key]
             age = self.plant.t - (self.sim_origin if c is None else c[2])
             if age > self.cfg.node.command_timeout:
@@ -407,7 +499,7 @@ class SimulatorNode(Node):
         if node.markers_period > 0 and self._due('markers', node.markers_period, t):
             if self.pub_markers.get_subscription_count():
                 self.pub_markers.publish(cv.markers_msg(t, s.q, self.model.frame_positions(s.q), self.hull,
-                                                        self.link_radii))
+                                                        self.link_radii, frame_id=self.iface.world_frame))
 
     def _due(self, key: str, period: float, t: float) -> bool:
         """Whether the topic group ``key``, sent every ``period`` sim s (0: every state), is due at ``t``; the final

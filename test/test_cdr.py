@@ -296,3 +296,149 @@ def test_trajectory_fast_read_equals_the_full_parse(ns, rows, dsec, rclpy_bytes)
     assert fast[0] == full[0]
     for a, b in zip(fast[1], full[1]):
         np.testing.assert_array_equal(a, b)
+
+
+# --- other robot stacks: names, frames, command conventions ------------------------------------------------------
+
+@settings(max_examples=200, deadline=None)
+@given(stamps, st.permutations(['joint1', 'joint2', 'gripper', 'other/joint1']), st.integers(2, 4),
+       st.lists(st.floats(-3, 3), min_size=4, max_size=4), st.booleans(), st.booleans())
+def test_arm_reader_takes_joint_states_as_drivers_send_them(ns, order, keep, values, with_velocity, require):
+    """More joints than the arm's, any order, maybe no velocity: the general path, the same result as the full
+    reader + conversions (and the arm's values picked by name)."""
+    names = [n for n in order if n in ('joint1', 'joint2') or keep > 2 and order.index(n) < keep]
+    msg = JointState(name=names, position=values[:len(names)],
+                     velocity=[10 * v for v in values[:len(names)]] if with_velocity else [])
+    msg.header.stamp = cv.ns_to_stamp(ns)
+    data = serialize_message(msg)
+    reader = cdr.ArmReader(cv.JOINT_NAMES, require_velocity=require)
+    full = lambda d: cv.joint_state_to_arm(cdr.read_joint_state(d), cv.JOINT_NAMES, require)  # noqa: E731
+    assert _outcome(reader.read, data) == _outcome(full, data)
+    if with_velocity or not require:
+        stamp, pos, vel = reader.read(data)
+        want = [values[names.index(n)] for n in cv.JOINT_NAMES]
+        assert stamp == ns and pos.tolist() == want
+        assert (vel is None) == (not with_velocity)
+        if with_velocity:
+            assert vel.tolist() == [10 * v for v in want]
+    else:
+        with pytest.raises(cv.MessageError, match='velocity values'):
+            reader.read(data)
+
+
+def test_readers_with_other_names_and_frames():
+    """Names and frames as parameters: the fast layout is the one written with those names and frames; odometry in
+    another frame is refused (an empty frame id is taken for the configured one)."""
+    names = ('shoulder', 'elbow')
+    data = cdr.JointStateWriter(names).encode(5, [0.1, 0.2], [0.3, 0.4], [0.0, 0.0])
+    r = cdr.ArmReader(names)
+    assert r.match.slots(data) is not None and r.read(data)[1].tolist() == [0.1, 0.2]
+    with pytest.raises(cv.MessageError, match="missing joint1, joint2"):
+        cdr.ArmReader().read(data)
+    odom = cdr.OdometryWriter('odom', 'base_link').encode(7, [1, 2, 0.5, 0, 0], [0.1, 0.2, 0.3])
+    reader = cdr.VehicleReader('odom', 'base_link')
+    assert reader.match.slots(odom) is not None and reader.read(odom)[0] == 7
+    with pytest.raises(cv.MessageError, match="frame_id 'odom', expected 'world'"):
+        cdr.VehicleReader().read(odom)
+    msg = cv.odometry_msg(1.0, [1, 2, 0.5, 0, 0], [0.1, 0.2, 0.3], frame_id='', child_frame_id='')
+    assert reader.read(serialize_message(msg))[0] == cv.NS
+    msg.child_frame_id = 'base_link_frd'
+    with pytest.raises(cv.MessageError, match='child_frame_id'):
+        reader.read(serialize_message(msg))
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(any_float, min_size=0, max_size=6), st.integers(1, 6), st.booleans())
+def test_float64_array_commands_equal_rclpy(values, n, ours):
+    from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+    if ours and len(values) == n:
+        data = cdr.Float64ArrayWriter(n).encode(values)
+        ref = Float64MultiArray(data=values)
+        assert deserialize_message(data, Float64MultiArray).data.tolist() == pytest.approx(values, nan_ok=True)
+        assert len(data) <= len(serialize_message(ref))
+    else:  # a foreign sender's layout (a labelled dimension): the general path
+        msg = Float64MultiArray(data=values)
+        msg.layout.dim = [MultiArrayDimension(label='thrusters', size=len(values), stride=len(values))]
+        data = serialize_message(msg)
+    reader = cdr.Float64ArrayReader(n, 'cmd/thrusters')
+    ref = deserialize_message(data, Float64MultiArray)
+    assert _outcome(reader.read, data) == _outcome(lambda m: cv.float_array_command(m.data, n, 'cmd/thrusters'), ref)
+    ours = cdr.Float64ArrayWriter(n).encode(([1.0] * n))
+    for k in range(len(ours)):  # every truncation: refused, nothing else (rclpy's bytes may end in spare padding)
+        with pytest.raises(cv.MessageError):
+            cdr.read_float64_array(ours[:k], 'x')
+
+
+@settings(max_examples=200, deadline=None)
+@given(any_float, stamps, st.lists(any_float, min_size=6, max_size=6), st.sampled_from(['base_link', '', 'map']))
+def test_float64_and_wrench_commands_equal_rclpy(value, ns, w, frame):
+    from geometry_msgs.msg import Wrench, WrenchStamped
+    from std_msgs.msg import Float64
+    data = cdr.float64_cdr(value)
+    assert data == serialize_message(Float64(data=value))  # no padding: all bytes
+    assert _outcome(cdr.Float64Reader('t').read, data) == _outcome(lambda v: cv.float_command(v, 't'), value)
+    msg = WrenchStamped(wrench=Wrench())
+    msg.header.stamp, msg.header.frame_id = cv.ns_to_stamp(ns), frame
+    (msg.wrench.force.x, msg.wrench.force.y, msg.wrench.force.z, msg.wrench.torque.x, msg.wrench.torque.y,
+     msg.wrench.torque.z) = w
+    got = _outcome(cdr.WrenchReader('base_link', 'cmd/wrench').read, serialize_message(msg))
+    want = _outcome(lambda m: cv.wrench_from_fields(m.header.stamp, m.header.frame_id, w[:3], w[3:], 'base_link',
+                                                    'cmd/wrench'), msg)
+    assert got == want
+    if got[0] == 'ok':
+        assert frame != 'map' and all(math.isfinite(x) for x in (w[0], w[1], w[5]))
+    # Our writer's wrench (as the controller sends it) reads back.
+    ours = cdr.PlanarVectorWriter('wrench', 'base_link').encode(ns, [1.0, 2.0, 3.0])
+    assert cdr.WrenchReader('base_link', 'w').read(ours)[1].tolist() == [1.0, 2.0, 3.0]
+
+
+def _big_endian_joint_state(sec, nanosec, names, position, velocity):
+    """A sensor_msgs/JointState as a big-endian CDR writer sends it (encapsulation 00 00), written by hand."""
+    import struct
+    buf = bytearray(b'\x00\x00\x00\x00')
+
+    def align(n):
+        buf.extend(bytes(-(len(buf) - 4) % n))
+
+    def u32(v):
+        align(4)
+        buf.extend(struct.pack('>I', v))
+
+    def string(t):
+        raw = t.encode() + b'\x00'
+        u32(len(raw))
+        buf.extend(raw)
+
+    def doubles(vs):
+        u32(len(vs))
+        if vs:
+            align(8)
+            buf.extend(struct.pack(f'>{len(vs)}d', *vs))
+    buf.extend(struct.pack('>iI', sec, nanosec))
+    string('')
+    u32(len(names))
+    for n in names:
+        string(n)
+    doubles(position)
+    doubles(velocity)
+    doubles([])
+    return bytes(buf)
+
+
+def test_big_endian_messages_take_rclpy_deserialize():
+    """Another machine's middleware may write big-endian CDR: the readers hand it to rclpy, with the same checks."""
+    import struct
+    data = _big_endian_joint_state(3, 4, ['gripper', 'joint2', 'joint1'], [9.0, 0.2, 0.1], [9.0, 0.4, 0.3])
+    assert deserialize_message(data, JointState).position.tolist() == [9.0, 0.2, 0.1]  # the hand-written bytes
+    stamp, pos, vel = cdr.ArmReader().read(data)
+    assert stamp == 3 * cv.NS + 4 and pos.tolist() == [0.1, 0.2] and vel.tolist() == [0.3, 0.4]
+    with pytest.raises(cv.MessageError, match='not finite'):
+        cdr.ArmReader().read(_big_endian_joint_state(3, 4, ['joint1', 'joint2'], [math.nan, 0.0], [0.0, 0.0]))
+    assert cdr.Float64Reader('t').read(b'\x00\x00\x00\x00' + struct.pack('>d', 2.5)) == 2.5
+    js = JointState(name=['joint1', 'joint2'], position=[0.1, 0.2], velocity=[0.3, 0.4], effort=[0.0, 0.0])
+    data = bytearray(serialize_message(js))
+    data[1] = 0  # CDR_BE with little-endian numbers: garbage to a big-endian reader, refused
+    with pytest.raises(cv.MessageError):
+        cdr.ArmReader().read(bytes(data))
+    with pytest.raises(cv.MessageError):
+        cdr.VehicleReader().read(bytes(data))

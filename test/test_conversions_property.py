@@ -3,8 +3,9 @@
 Random messages (NaN, +-Inf, huge and ordinary values; random, repeated, unknown or missing names; random
 lengths; any stamp the message type allows) go into:
 
-* conversions.odometry_to_vehicle, joint_state_to_arm, parse_command (simulator and controller inputs), then
-  state_from_messages on what they accept;
+* conversions.odometry_to_vehicle, joint_state_to_arm (also as drivers send them: more joints, any order, no
+  velocity), parse_command, float_array_command, float_command, wrench_from_fields (simulator and controller
+  inputs), then state_from_messages on what they accept;
 * trajectory.trajectory_from_cdr (the controller node reads its trajectory input raw, as CDR bytes), then
   from_points and the node's check_trajectory, on serialized random messages, on the same bytes truncated or with
   bytes changed, and on arbitrary bytes; for a well-formed message it agrees with the message path
@@ -30,6 +31,7 @@ ordinary = st.floats(-3.0, 3.0)
 values = st.one_of(ordinary, ordinary, ordinary, st.sampled_from(SPECIAL),
                    st.floats(allow_nan=True, allow_infinity=True))
 NAMES = list(cv.JOINT_NAMES) + list(cv.THRUSTER_NAMES) + ['elbow', 'thruster_5', '', 'JOINT1']
+NAMES_WITH_EXTRAS = list(cv.JOINT_NAMES) + ['gripper_left', 'gripper_right', 'other/joint1']
 sec = st.one_of(st.integers(0, 10**6), st.integers(-2**31, 2**31 - 1))  # anything the type holds, often a time
 nanosec = st.one_of(st.integers(0, 10**9 - 1), st.integers(0, 2**32 - 1))
 
@@ -66,10 +68,12 @@ def joint_states(draw, names=NAMES):
     if clean or draw(st.booleans()):  # the right names in some order (then lengths and values are what varies)
         m.name = draw(st.permutations(list(names[:2]) if names is NAMES else list(names)))
     else:
-        m.name = draw(st.lists(st.sampled_from(NAMES), max_size=6))
+        m.name = draw(st.lists(st.sampled_from(NAMES if names is not NAMES_WITH_EXTRAS else names), max_size=6))
     n = len(m.name)
     for field in ('position', 'velocity', 'effort'):
-        k = n if clean else draw(st.sampled_from([n, n, n, 0, max(0, n - 1), n + 1]))
+        # (a driver without velocities or efforts sends them empty)
+        k = n if clean and not (field != 'position' and draw(st.booleans())) else \
+            draw(st.sampled_from([n, n, n, 0, max(0, n - 1), n + 1]))
         setattr(m, field, draw(st.lists(ordinary if clean else values, min_size=k, max_size=k)))
     return m
 
@@ -101,21 +105,65 @@ def test_odometry_to_vehicle_is_finite_or_refused(msg, previous_psi):
 
 
 @SETTINGS
-@given(joint_states())
-def test_joint_state_to_arm_is_finite_or_refused(msg):
+@given(joint_states(), st.booleans())
+def test_joint_state_to_arm_is_finite_or_refused(msg, require_velocity):
     try:
-        stamp, pos, vel = cv.joint_state_to_arm(msg)
+        stamp, pos, vel = cv.joint_state_to_arm(msg, cv.JOINT_NAMES, require_velocity)
     except cv.MessageError:
         event('refused')
         return
-    event('accepted')
+    event('accepted' + (' without velocity' if vel is None else ''))
     _check_stamp(stamp, msg)
-    assert sorted(msg.name) == sorted(cv.JOINT_NAMES)
-    assert pos.shape == (2,) and vel.shape == (2,)
-    assert np.isfinite(pos).all() and np.isfinite(vel).all()
-    assert np.abs(pos).max() <= cv.MAX_JOINT_ANGLE and np.abs(vel).max() <= cv.MAX_RATE
+    # The arm's joints among any others (a gripper, another robot), each name once.
+    assert set(cv.JOINT_NAMES) <= set(msg.name) and len(set(msg.name)) == len(msg.name)
+    assert pos.shape == (2,) and np.isfinite(pos).all() and np.abs(pos).max() <= cv.MAX_JOINT_ANGLE
+    if vel is None:  # only when velocities are not required and none were sent
+        assert not require_velocity and len(msg.velocity) == 0
+    else:
+        assert vel.shape == (2,) and np.isfinite(vel).all() and np.abs(vel).max() <= cv.MAX_RATE
     index = {n: i for i, n in enumerate(msg.name)}
     assert list(pos) == [msg.position[index[n]] for n in cv.JOINT_NAMES]  # ordered by name
+    if vel is not None:
+        assert list(vel) == [msg.velocity[index[n]] for n in cv.JOINT_NAMES]
+
+
+@SETTINGS
+@given(joint_states(NAMES_WITH_EXTRAS), st.booleans())
+def test_joint_states_of_a_driver_with_more_joints(msg, require_velocity):
+    """As a real driver sends them: the arm's joints among a gripper and another robot's, any order, maybe no
+    velocity. The arm's values are picked by name, whatever else the message holds."""
+    try:
+        stamp, pos, vel = cv.joint_state_to_arm(msg, cv.JOINT_NAMES, require_velocity)
+    except cv.MessageError:
+        event('refused')
+        return
+    event('accepted' + (' without velocity' if vel is None else ''))
+    index = {n: i for i, n in enumerate(msg.name)}
+    assert list(pos) == [msg.position[index[n]] for n in cv.JOINT_NAMES]
+    assert (vel is None) == (not require_velocity and len(msg.velocity) == 0)
+
+
+@SETTINGS
+@given(st.lists(st.one_of(ordinary, st.sampled_from(SPECIAL)), max_size=6), st.integers(1, 5),
+       st.lists(st.one_of(ordinary, st.sampled_from(SPECIAL)), min_size=6, max_size=6), st.sampled_from(
+           ['base_link', '', 'map']))
+def test_array_float_and_wrench_commands_are_finite_or_refused(values, n, w, frame):
+    try:
+        got = cv.float_array_command(values, n, 'cmd')
+        assert got.shape == (n,) and np.isfinite(got).all() and len(values) == n
+    except cv.MessageError:
+        assert len(values) != n or not np.isfinite(values).all()
+    try:
+        assert math.isfinite(cv.float_command(w[0], 'cmd'))
+    except cv.MessageError:
+        assert not math.isfinite(w[0])
+    stamp = type('T', (), {'sec': 1, 'nanosec': 2})()
+    try:
+        s, xyn = cv.wrench_from_fields(stamp, frame, w[:3], w[3:], 'base_link', 'cmd/wrench')
+        assert s == cv.NS + 2 and xyn.tolist() == [w[0], w[1], w[5]] and np.isfinite(xyn).all()
+        assert frame in ('base_link', '')
+    except cv.MessageError:
+        assert frame == 'map' or not np.isfinite([w[0], w[1], w[5]]).all()
 
 
 @SETTINGS
