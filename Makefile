@@ -25,7 +25,13 @@ $(STAMP): setup.py setup.cfg package.xml Makefile
 	$(PY) -m pip install -q --upgrade pip
 	$(PY) -m pip install -q $(DEPS) $(TEST_DEPS)
 	$(PY) -m pip install -q --no-deps --no-build-isolation -e .
+	bash tools/build_interfaces.sh $(PY)
 	touch $(STAMP)
+
+# tf2_msgs (/tf, /tf_static) has no wheel: tools/build_interfaces.sh builds interfaces/* into the venv with the
+# rosidl generators, CMake and g++ (~10 s; skipped while importable and built from the same sources).
+$(STAMP): tools/build_interfaces.sh $(wildcard interfaces/*/package.xml interfaces/*/CMakeLists.txt \
+                                              interfaces/*/msg/*.msg)
 
 demo: venv
 	@echo "make demo: the paper's uncertain-condition scenario (end-effector circle) as real ROS 2 nodes"

@@ -12,6 +12,7 @@ NODES = {
     'trajectory': 'auvms_control.trajectory_node:main',
     'recorder': 'auvms_sim.recorder_node:main',
     'replay': 'auvms_sim.replay_node:main',
+    'state_publisher': 'auvms_sim.state_publisher_node:main',
 }
 
 setup(
@@ -21,7 +22,7 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
         ('share/' + PACKAGE, ['package.xml']),
-        ('share/' + PACKAGE + '/config', glob('config/*.yaml') + glob('config/*.xml')),
+        ('share/' + PACKAGE + '/config', glob('config/*.yaml') + glob('config/*.xml') + glob('config/*.urdf')),
         ('share/' + PACKAGE + '/launch', glob('launch/*.py')),
     ],
     install_requires=['setuptools', 'numpy', 'pyyaml'],
