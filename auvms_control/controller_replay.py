@@ -50,14 +50,17 @@ def _recorded_variant(info):
 
 
 def replay_controller(bag, scenario=None, seed: int | None = None, namespace: str | None = None,
-                      series: dict | None = None) -> dict:
+                      series: dict | None = None, tolerance: float = DEFAULT_TOLERANCE) -> dict:
     """Run the law on the bag's states; the comparison as a JSON-ready dict (see the module docstring).
 
     bag: path (or None with ``series`` from report.series_from_bag). scenario: the run's scenario (default
     config/auvms.yaml). seed: the run's simulation.seed (default the scenario's).
     Keys: steps (updates run), compared (stamps with a recorded command), missing_commands, uncovered (states
     without a desired state: not run), max_abs_diff {channel: N or N m}, max_command_diff, worst {channel, t},
-    others {channel: max abs diff}, variant, recorded_variant, seed, held, complete, error.
+    others {channel: max abs diff}, first_difference (the first update, in time, where a command differs by more
+    than ``tolerance``: {t, step, channel, replayed, recorded, diff, tau_dis_hat_diff}, or None: where the replay
+    and the run part, which the largest difference, often at the end of a drift, does not say), variant,
+    recorded_variant, seed, held, complete, error.
     """
     from auvms_sim.params import ParamError, load_yaml, plant_params
 
@@ -103,6 +106,21 @@ def replay_controller(bag, scenario=None, seed: int | None = None, namespace: st
             if len(d) and d[:, j].max() > worst['diff']:
                 k = int(np.argmax(d[:, j]))
                 worst = {'channel': name, 't': float(t[both][k]), 'diff': float(d[k, j])}
+    first = None
+    rows = np.nonzero(both)[0]
+    if len(rows):
+        over = np.hstack([np.abs(out[k][rows] - S[k][rows]) for k, _ in COMMANDS]) > tolerance
+        hit = np.nonzero(over.any(axis=1))[0]
+        if len(hit):
+            i, j = int(rows[hit[0]]), int(np.argmax(over[hit[0]]))
+            key, col = (COMMANDS[0][0], j) if j < len(COMMANDS[0][1]) else (COMMANDS[1][0], j - len(COMMANDS[0][1]))
+            names = dict(COMMANDS)[key]
+            dist = None
+            if 'tau_dis_hat' in S and np.isfinite(S['tau_dis_hat'][i]).all():
+                dist = float(np.abs(out['tau_dis_hat'][i] - S['tau_dis_hat'][i]).max())
+            first = {'t': float(t[i]), 'step': int(np.searchsorted(np.nonzero(have_state & have_desired)[0], i)),
+                     'channel': names[col], 'replayed': float(out[key][i, col]), 'recorded': float(S[key][i, col]),
+                     'diff': float(abs(out[key][i, col] - S[key][i, col])), 'tau_dis_hat_diff': dist}
     others = {}
     for key, label, names in OTHERS:
         if key not in S:
@@ -119,6 +137,7 @@ def replay_controller(bag, scenario=None, seed: int | None = None, namespace: st
         'missing_commands': int((have_state & have_desired & ~recorded).sum()),
         'uncovered': int((have_state & ~have_desired).sum()),
         'max_abs_diff': diffs, 'max_command_diff': max(values) if values else None, 'worst': worst,
+        'first_difference': first, 'tolerance': tolerance,
         'others': others, 'variant': cp.variant, 'recorded_variant': _recorded_variant(info), 'seed': seed,
         'held': ctrl.stats['held'],
     }
@@ -145,6 +164,11 @@ def format_result(r: dict, tolerance: float) -> str:
     where = f' ({r["worst"]["channel"]} at t = {r["worst"]["t"]:.3f} s)' if r['worst']['channel'] else ''
     lines.append(f'  max command difference {m if m is None else format(m, ".3e")}{where}: {verdict} the '
                  f'tolerance {tolerance:g}')
+    f = r.get('first_difference')
+    if f:
+        dist = '' if f['tau_dis_hat_diff'] is None else f', disturbance estimates {f["tau_dis_hat_diff"]:.3e} apart'
+        lines.append(f'  first difference at t = {f["t"]:.3f} s (update {f["step"]}): {f["channel"]} replayed '
+                     f'{f["replayed"]:.6g}, recorded {f["recorded"]:.6g}{dist}')
     return '\n'.join(lines)
 
 
@@ -163,7 +187,7 @@ def add_arguments(parser) -> None:
 def run(args) -> int:
     if not (math.isfinite(args.tolerance) and args.tolerance >= 0):
         raise UserError(f'--tolerance must be a non-negative number, got {args.tolerance}')
-    r = replay_controller(args.bag, args.scenario, args.seed, args.namespace)
+    r = replay_controller(args.bag, args.scenario, args.seed, args.namespace, tolerance=args.tolerance)
     if r['compared'] == 0:
         raise UserError(f'{r["bag"]}: no state with both a desired state and a recorded command: nothing to '
                         f'compare')
@@ -171,7 +195,7 @@ def run(args) -> int:
     if args.json:
         try:
             with open(args.json, 'w', encoding='utf-8') as fh:
-                json.dump({**r, 'tolerance': args.tolerance}, fh, indent=2)
+                json.dump(r, fh, indent=2)
                 fh.write('\n')
         except OSError as exc:
             raise UserError(f'cannot write {args.json}: {exc.strerror}') from None

@@ -27,6 +27,8 @@ from types import SimpleNamespace
 
 import numpy as np
 
+from auvms_sim.topics import CONTRACT
+
 from .cli import UserError
 
 NAMESPACE = '/auvms'
@@ -37,24 +39,7 @@ QOS_DEPTH = 500        # publisher history of the simulator and the controller i
 TRAJECTORY_HORIZON = 10.0  # s of points per trajectory message in the demo
 
 # Every topic of the contract (relative to the namespace), by type.
-TOPIC_TYPES = {
-    '/clock': 'rosgraph_msgs/msg/Clock',
-    'joint_states': 'sensor_msgs/msg/JointState',
-    'odom': 'nav_msgs/msg/Odometry',
-    'end_effector/pose': 'geometry_msgs/msg/PoseStamped',
-    'ground_truth/odom': 'nav_msgs/msg/Odometry',
-    'ground_truth/joint_states': 'sensor_msgs/msg/JointState',
-    'ground_truth/end_effector/pose': 'geometry_msgs/msg/PoseStamped',
-    'ground_truth/thrusters': 'sensor_msgs/msg/JointState',
-    'markers': 'visualization_msgs/msg/MarkerArray',
-    'cmd/thrusters': 'sensor_msgs/msg/JointState',
-    'cmd/joint_torques': 'sensor_msgs/msg/JointState',
-    'controller/body_wrench': 'geometry_msgs/msg/WrenchStamped',
-    'controller/tracking_error': 'geometry_msgs/msg/Vector3Stamped',
-    'controller/disturbance_estimate': 'geometry_msgs/msg/Vector3Stamped',
-    'trajectory': 'trajectory_msgs/msg/MultiDOFJointTrajectory',
-    '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
-}
+TOPIC_TYPES = {t.name: t.type for t in CONTRACT}
 
 
 def add_arguments(parser) -> None:
@@ -130,15 +115,17 @@ class Monitor:
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
         self.types = {t: _import_type(n) for t, n in TOPIC_TYPES.items()}
         live = {'/clock': self._on_clock, '/diagnostics': self._on_diagnostics}
-        for topic, msg_type in self.types.items():
+        self.subs = {}
+        for t in CONTRACT:
+            topic = t.name
             if topic in live:
                 cb = self._live(topic, live[topic])
             elif topic in self.KEEP:
                 cb = self._keeper(topic)
             else:
                 cb = self._counter(topic)
-            self.node.create_subscription(msg_type, topic, cb, latched if topic == 'trajectory' else reliable,
-                                          raw=True)
+            self.subs[topic] = self.node.create_subscription(self.types[topic], topic, cb,
+                                                             latched if t.transient_local else reliable, raw=True)
 
     # --- during the run: cheap -----------------------------------------------------------------------------------
     def _counter(self, topic):
@@ -241,6 +228,11 @@ class Monitor:
             return '; '.join(bad) or None
         finally:
             self.node.destroy_client(cli)
+
+    def unmatched(self, nodes) -> set:
+        """The topics of ``nodes`` (their publisher in the contract) this monitor has no matched publisher of."""
+        self.spin(0.0)
+        return {t.name for t in CONTRACT if t.publisher in nodes and self.subs[t.name].get_publisher_count() == 0}
 
     def subscribers(self, topic: str) -> int:
         """Readers of ``topic`` (relative to the namespace) in the graph, this monitor's own included."""
@@ -382,18 +374,15 @@ class Progress:
             self.stream.flush()
 
 
-def _gate(launcher, monitor, ready, timeout: float = START_TIMEOUT, margin: float = 0.5):
-    """Spin the monitor until ``ready()`` (then ``margin`` s more: the other side of a match may lag), a node
-    ends, or ``timeout``; a timeout is not fatal (the run goes on, possibly without its first messages)."""
-    deadline = time.monotonic() + timeout
+def _gate(launcher, monitor, ready, what: str, timeout: float = START_TIMEOUT):
+    """Spin the monitor until ``ready()``, a node ends, or ``timeout`` s (x time_scale()): then UserError."""
+    from .rosenv import scaled
+    deadline = time.monotonic() + scaled(timeout)
     while not ready():
         monitor.spin(0.05)
-        if launcher.ended():
-            return
-        if time.monotonic() > deadline:
-            print('auvms demo: start-up: some readers are still missing; going on', file=sys.stderr)
-            return
-    monitor.spin(margin)
+        if launcher.ended() or time.monotonic() > deadline:
+            raise UserError(f'start-up: {what} ' + ('(a node ended)' if launcher.ended() else
+                                                    f'within {scaled(timeout):.0f} s'))
 
 
 def _default_out() -> str:
@@ -441,14 +430,11 @@ def run(args) -> int:
         'trajectory': {'trajectory.start_from_state': False, 'trajectory.start': [float(x) for x in mu0],
                        'trajectory.start_time': 0.0, 'trajectory.horizon': TRAJECTORY_HORIZON},
     }
-    nodes = ['simulator', 'controller', 'trajectory']
-    bag = None
-    if launch.module_exists(launch.ENTRY_POINTS['recorder']):
-        bag = os.path.join(out, 'demo.mcap')
-        if os.path.exists(bag):
-            raise UserError(f'{bag} exists (an earlier run): give another --out, or remove it')
-        overrides['recorder'] = {'output': bag}
-        nodes.append('recorder')
+    nodes = ['simulator', 'controller', 'trajectory', 'recorder']
+    bag = os.path.join(out, 'demo.mcap')
+    if os.path.exists(bag):
+        raise UserError(f'{bag} exists (an earlier run): give another --out, or remove it')
+    overrides['recorder'] = {'output': bag}
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     if not os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE'):
         os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
@@ -465,22 +451,18 @@ def run(args) -> int:
         monitor.stop_requested = True
     previous = {sig: signal.signal(sig, request_stop) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
-        # Start-up in stages so that the monitor and the recorder see the run from t = 0 (discovery on one host
-        # can take seconds): the simulator (lockstep: it re-sends the state at t = 0 until answered) and the
-        # recorder; then the controller (it answers nothing before it has a trajectory); then the trajectory,
-        # which starts the loop. Each stage waits until the readers of the next one's topics are there.
-        rec = 1 if bag else 0
-        first = ['simulator'] + (['recorder'] if bag else [])
-        launcher.start(first)
-        _gate(launcher, monitor, lambda: monitor.first_state is not None
-              and monitor.subscribers('odom') >= 1 + rec and monitor.subscribers('joint_states') >= 1 + rec)
-        launcher.start(['controller'])
-        _gate(launcher, monitor, lambda: all(monitor.subscribers(t) >= 2 + rec for t in
-                                             ('cmd/thrusters', 'cmd/joint_torques'))
-              and monitor.subscribers('odom') >= 2 + rec and monitor.publishers('cmd/thrusters') >= 1)
-        launcher.start(['trajectory'])
+        # Start-up in stages so that the recorder and the monitor see the run from t = 0 (discovery on one host
+        # can take seconds): the recorder, the simulator (lockstep: it re-sends the state at t = 0 until answered)
+        # and the controller (it answers nothing before it has a trajectory); once the recorder and this monitor
+        # have matched the publisher of every topic of theirs, the trajectory node, which starts the loop.
+        try:
+            launcher.start_recorded(tick=lambda: monitor.spin(0.01),
+                                    also=lambda: {f'{t} (monitor)' for t in monitor.unmatched(('simulator',
+                                                                                               'controller'))})
+        except launch.LaunchError as exc:
+            raise UserError(f'start-up: {exc}') from None
         if free_run:
-            _gate(launcher, monitor, lambda: monitor.wall_first_advance is not None, margin=0.0)
+            _gate(launcher, monitor, lambda: monitor.wall_first_advance is not None, 'the loop did not advance')
             reason = monitor.set_parameters('simulator', mode='free_run')
             if reason:
                 raise UserError(f'cannot switch the simulator to free run: {reason}')

@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import collections
 import os
+import re
 import subprocess
 import sys
 import tempfile
@@ -28,9 +29,10 @@ from dataclasses import dataclass, field
 
 import yaml
 
+from auvms_sim import topics as contract
 from auvms_sim.params import PLANT_SECTIONS, ParamError, PlantParams, from_dict, load_yaml, resolve_config, to_dict
 
-from .rosenv import NodeProcess, entry_point_argv, ros_environment
+from .rosenv import NodeProcess, entry_point_argv, ros_environment, scaled
 
 # executable name -> entry point (as in setup.py)
 ENTRY_POINTS = {
@@ -44,6 +46,17 @@ PRIMARY = 'simulator'
 STOP_ORDER = ('controller', 'trajectory', 'simulator', 'recorder')  # recorder last: it keeps the end
 DEFAULT_NAMESPACE = '/auvms'
 TAIL_LINES = 20
+# The node whose first message starts a lockstep loop: the controller answers no state before it has a trajectory.
+LOOP_STARTER = 'trajectory'
+RECORDER_MATCH_TIMEOUT = 60.0  # s (x time_scale()) for the recorder to match every publisher before the loop starts
+RECORDER_MATCH_WARN = 10.0     # s after which the missing ones are named (and the wait goes on)
+
+
+_MATCHED = re.compile(r'(?:^|: )matched (\S+): \d+ publishers?$', re.M)  # the recorder's log line
+
+
+class LaunchError(RuntimeError):
+    """The run cannot start as asked (the message says why)."""
 
 
 def module_exists(entry_point: str) -> bool:
@@ -206,7 +219,12 @@ class Launcher:
         self.scenario_path = resolve_config(scenario)
         self.parameters = scenario_parameters(scenario)  # ParamError: bad scenario, nothing started
         self.params_file = write_params_file(self.parameters, os.path.join(self.log_dir, 'params.yaml'))
-        self.overrides = overrides or {}
+        self.overrides = {k: dict(v) for k, v in (overrides or {}).items()}
+        if 'recorder' in self.nodes:
+            rec = self.overrides.setdefault('recorder', {})
+            if not any(k in rec for k in ('topics', 'types', 'regex')):
+                # The run's whole contract by name and type: the recorder subscribes before any publisher exists.
+                rec.update(contract.recorder_parameters(self.namespace, self.nodes))
         self.common = common or {}
         self.remaps = remaps or {}
         self.env = ros_environment(env, domain_id)
@@ -231,6 +249,58 @@ class Launcher:
                 if self.realtime[name] is not True:
                     print(f'launch: {name}: normal scheduling ({self.realtime[name]})', file=sys.stderr)
         return self
+
+    def start_recorded(self, timeout: float = RECORDER_MATCH_TIMEOUT, warn_after: float = RECORDER_MATCH_WARN,
+                       tick=None, also=None):
+        """Start every node so that the bag holds the run from its first message: the recorder and every node but
+        the trajectory node first; once the recorder has matched the publisher of each of those nodes' topics (its
+        'matched TOPIC' lines), the trajectory node, whose first message starts a lockstep loop (its own topic is
+        transient local: a late match still gets its first messages). Without a recorder: start().
+
+        After ``warn_after`` s the topics still unmatched are named on stderr; after ``timeout`` s (both x
+        time_scale()) LaunchError names them, and nothing is left running. tick(): called while waiting; also():
+        more that must be matched first (another observer's missing topics, as a set of names)."""
+        if 'recorder' not in self.nodes:
+            return self.start()
+        first = [n for n in self.nodes if n != LOOP_STARTER]
+        self.start(first)
+        listed = set(self.overrides['recorder'].get('topics', []))
+        want = {contract.full_name(t.name, self.namespace) for t in contract.published_by(first)} & listed
+        log = os.path.join(self.log_dir, 'recorder.err')
+        start, warned = time.monotonic(), False
+        while True:
+            missing = (want - self.recorder_matched(log)) | (also() if also is not None else set())
+            if not missing:
+                break
+            ended = self.ended()
+            if ended:
+                name, rc = ended[0]
+                self.stop()
+                raise LaunchError(f'{name} exited with code {rc} before the loop started')
+            waited = time.monotonic() - start
+            if not warned and waited > scaled(warn_after):
+                warned = True
+                print(f'launch: the recorder has no publisher yet for {", ".join(sorted(missing))} '
+                      f'(after {waited:.0f} s); waiting', file=sys.stderr)
+            if waited > scaled(timeout):
+                self.stop()
+                raise LaunchError(f'the recorder matched no publisher of {", ".join(sorted(missing))} within '
+                                  f'{waited:.0f} s: not starting the loop (nothing would record its start)')
+            if tick is not None:
+                tick()
+            time.sleep(0.02)
+        self.start([n for n in self.nodes if n not in first])
+        return self
+
+    @staticmethod
+    def recorder_matched(log_path: str) -> set:
+        """The topics the recorder has said it matched a publisher of ('matched TOPIC: N publisher(s)')."""
+        try:
+            with open(log_path, encoding='utf-8', errors='replace') as fh:
+                text = fh.read()
+        except OSError:
+            return set()
+        return set(_MATCHED.findall(text))
 
     def ended(self):
         """[(name, exit code)] of the nodes that ended by themselves."""
@@ -353,10 +423,7 @@ def main(argv=None) -> int:
     if args.real_time_factor is not None:
         sim['real_time_factor'] = args.real_time_factor
     per.setdefault('controller', {}).setdefault('wait_for_trajectory', not args.free_run)
-    nodes = [n for n in DEFAULT_NODES if module_exists(ENTRY_POINTS[n])]
-    missing = [n for n in DEFAULT_NODES if n not in nodes]
-    if missing:
-        print(f'launch: not built yet: {", ".join(missing)}', file=sys.stderr)
+    nodes = list(DEFAULT_NODES)
     if args.record is not None:
         nodes.append('recorder')
         if args.record:
@@ -369,7 +436,15 @@ def main(argv=None) -> int:
         return 2
     print(f'launch: {", ".join(nodes)} in {launcher.namespace} (logs in {launcher.log_dir}); Ctrl-C stops',
           file=sys.stderr)
-    launcher.start()
+    try:
+        launcher.start_recorded()  # (with --free-run the simulator runs from its start: a recorder that matches
+        #                            late misses its first states, and says how many in its summary)
+    except LaunchError as exc:
+        print(f'launch: {exc}', file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        launcher.stop()
+        return 130
     result = launcher.supervise()
     print(f'launch: {result.describe()}', file=sys.stderr)
     return result.code

@@ -155,20 +155,24 @@ class _Desired:
     two points, the same quintic), except at a message's very last point, which it gives as its last quintic's
     end value (equal to rounding). Here the latest message (by its first point) that covers the stamp is
     sampled with the same PointSampler.sample call: like the controller's, it reaches a horizon ahead. Before
-    the first message's first point: its first point (the sampler holds it, as the controller's does); a stamp
-    that no message covers gives None (counted as uncovered).
+    the first message's first point: that point, held, as the controller's sampler does, but only when it is a
+    start at rest (zero velocity and acceleration): a first recorded message that starts mid-motion means the bag
+    lacks the earlier ones, and what the controller had then is unknown. A stamp that no recorded message covers
+    gives None (counted as uncovered, drawn as a gap): nothing is filled in that was not recorded.
     """
 
     def __init__(self, samplers):
         self.samplers = sorted(samplers, key=lambda s: (s.t_start, s.t_end))
         self.starts = np.array([s.t_start for s in self.samplers])
+        first = self.samplers[0] if self.samplers else None
+        self.holds_start = first is not None and not (np.any(first.vel[0]) or np.any(first.acc[0]))
 
     def at(self, t: float):
         if not self.samplers:
             return None
         i = int(np.searchsorted(self.starts, t, side='right')) - 1
         if i < 0:
-            return self.samplers[0].sample(t)
+            return self.samplers[0].sample(t) if self.holds_start else None
         for j in range(i, -1, -1):
             s = self.samplers[j]
             if s.t_end >= t:

@@ -31,8 +31,12 @@ from auvms_sim.params import ParamError, from_dict
 from .trajectory import JOINT_NAME, NS, SECTION, Plan, Trajectory, TrajectoryParams
 
 PREFIX = SECTION + '.'
+# Messages kept for late transient-local readers: 10 s of sim time at the default 10 Hz (a recorder that matches
+# this node a few wall seconds late, while a lockstep loop runs several times faster than real time, still gets the
+# first message).
+HISTORY = 100
 TOPICS = (
-    'trajectory           (pub) trajectory_msgs/MultiDOFJointTrajectory, reliable, transient_local, depth 1',
+    f'trajectory           (pub) trajectory_msgs/MultiDOFJointTrajectory, reliable, transient_local, depth {HISTORY}',
     'end_effector/pose    (sub) geometry_msgs/PoseStamped: the start point (start_from_state)',
     '/clock               (sub) rosgraph_msgs/Clock: sim time',
     '/diagnostics         (pub) diagnostic_msgs/DiagnosticArray, 1 Hz of sim time',
@@ -110,8 +114,10 @@ def _make_node():
             self.seen_ns = 0      # latest sim time seen in /clock or a pose stamp
             self.clock_ns = None  # first /clock
             self.wire = TrajectoryWriter(JOINT_NAME)
+            # Transient local with a history: a reader that matches late (a recorder on a loaded machine) still
+            # gets the first messages, not only the newest; the controller reads with depth 1 (the newest).
             self.pub = self.create_publisher(MultiDOFJointTrajectory, 'trajectory', QoSProfile(
-                depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+                depth=HISTORY, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL))
             reliable10 = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
             self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', reliable10)
             self.pose_sub = None

@@ -53,6 +53,8 @@ def recorder_parameters(namespace: str, nodes, contract=CONTRACT) -> dict:
     those nodes publish plus the shared ones (/diagnostics), full names, so the recorder subscribes to each by name
     and type before any publisher exists."""
     chosen = [t for t in contract if t.publisher in nodes or not t.publisher]
-    return {'topics': [full_name(t.name, namespace) for t in chosen],
-            'types': [t.type for t in chosen],
-            'transient_local': [full_name(t.name, namespace) for t in chosen if t.transient_local]}
+    out = {'topics': [full_name(t.name, namespace) for t in chosen], 'types': [t.type for t in chosen]}
+    latched = [full_name(t.name, namespace) for t in chosen if t.transient_local]
+    if latched:  # (an empty list has no type on a ROS command line)
+        out['transient_local'] = latched
+    return out

@@ -5,6 +5,11 @@ ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and a ROS_DOMAIN_ID that no other test r
 each run takes an exclusive lock file per domain id, so concurrent runs (other engineers, CI) never share
 a domain. AUVMS_TEST_DOMAIN_ID forces an id.
 
+Deadlines: every wait in the tests (rosenv.wait_for, NodeProcess.wait, the helpers built on them) is on a
+condition, with a deadline set for the reference machine and multiplied by AUVMS_TIME_SCALE. Unless the user sets
+it, the session measures it once at its start (rosenv.measure_time_scale: plain Python speed here against the
+reference machine, so a loaded or slower machine gets longer deadlines) and passes it on to every process.
+
 Fixtures:
   ros_domain_id  the id of this run (int)
   ros_env        a fresh environment dict for child processes (ros_environment with that id)
@@ -18,7 +23,8 @@ import tempfile
 
 import pytest
 
-from auvms_control.rosenv import DDS_PROFILE_VAR, DISCOVERY_RANGE_VAR, DOMAIN_ID_VAR, NodeProcess, ros_environment
+from auvms_control.rosenv import (DDS_PROFILE_VAR, DISCOVERY_RANGE_VAR, DOMAIN_ID_VAR, TIME_SCALE_VAR, NodeProcess,
+                                  measure_time_scale, ros_environment)
 
 DOMAIN_POOL = range(1, 102)  # 0 is everybody's default domain: never used by tests
 _domain_lock = None  # open lock file, held for the whole run (released by the OS when we exit)
@@ -53,12 +59,15 @@ def pytest_configure(config):
         if var in env:
             os.environ[var] = env[var]
     config.stash[_DOMAIN_KEY] = domain_id
+    if not os.environ.get(TIME_SCALE_VAR):
+        os.environ[TIME_SCALE_VAR] = f'{measure_time_scale():.2f}'
 
 
 def pytest_report_header(config):
     return (f'{DOMAIN_ID_VAR}={config.stash[_DOMAIN_KEY]} '
             f'{DISCOVERY_RANGE_VAR}={os.environ[DISCOVERY_RANGE_VAR]} '
-            f'{DDS_PROFILE_VAR}={os.environ.get(DDS_PROFILE_VAR, "(Fast DDS defaults)")}')
+            f'{DDS_PROFILE_VAR}={os.environ.get(DDS_PROFILE_VAR, "(Fast DDS defaults)")} '
+            f'{TIME_SCALE_VAR}={os.environ[TIME_SCALE_VAR]}')
 
 
 def pytest_sessionfinish(session, exitstatus):

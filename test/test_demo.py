@@ -71,11 +71,37 @@ def test_demo_over_ros_matches_the_offline_evaluation(spawn, tmp_path):
     assert counts['trajectory'] >= 1 and counts['/diagnostics'] >= 1
     err = proc.output()[1]
     assert f'{DURATION:.2f}/{DURATION:g} s sim (100 %)' in err  # the progress line reached the end
-    from auvms_control.launch import ENTRY_POINTS, module_exists
-    if module_exists(ENTRY_POINTS['recorder']):
-        assert (out / 'demo.mcap').stat().st_size > 0
+    _bag_holds_the_whole_run(out)
     # No node is left behind.
     assert not _processes_using(out)
+
+
+def _bag_holds_the_whole_run(out):
+    """Every topic of the run starts at t = 0 in the bag (first stamp within one control period), and the bag
+    holds every message each publisher sent: the recorder saw each writer's sequence numbers from 1 to its
+    count, without a gap."""
+    from auvms_sim.bag import BagReader
+    from auvms_sim.topics import CONTRACT, full_name
+    reader = BagReader(out / 'demo.mcap')
+    first = {}
+    for m, d in reader.decoded_messages():
+        if m.topic in first:
+            continue
+        stamp = d.clock if m.topic == '/clock' else getattr(getattr(d, 'header', None), 'stamp', None)
+        if stamp is not None:
+            first[m.topic] = stamp.sec + stamp.nanosec * 1e-9
+    log = (out / 'logs' / 'recorder.err').read_text()
+    for t in CONTRACT:
+        name = full_name(t.name, '/auvms')
+        if not t.publisher:  # /diagnostics: several writers, no single sequence
+            continue
+        if t.name != 'markers':  # (a MarkerArray has no header of its own)
+            assert name in first and first[name] <= 0.005, (name, first.get(name))
+        count = reader.topics[name].count
+        m = re.search(rf'  {re.escape(name)}: (\d+) \(sequence (\d+)\.\.(\d+), (\d+) dropped\)', log)
+        assert m, (name, log[-2000:])
+        assert tuple(map(int, m.groups())) == (count, 1, count, 0), (name, m.group(0))
+    assert '0 dropped samples' in log
 
 
 def _processes_using(path) -> list:
