@@ -27,6 +27,7 @@ max_state_age holds, the next zeroes), said once in the log, and control back wh
 import json
 import math
 import sys
+import time
 
 import numpy as np
 import pytest
@@ -343,3 +344,115 @@ def test_controller_zeroes_commands_when_odom_stops(spawn, tmp_path):
     assert err.count('state not fresh (odom') == 1 and err.count('state fresh again') == 1, err[-3000:]
     assert any(x['level'] == 1 and x['message'].startswith('state not fresh') for x in d)
     assert d[-1]['state_too_old'] == '1' and d[-1]['held_outputs'] == '1' and d[-1]['level'] == 0, d[-1]
+
+
+# --- the command conventions on the simulator's side, and their refusal with lockstep ---------------------------
+
+def _config(module, **values):
+    from auvms_sim.params import unflatten
+    data = module.all_defaults()
+    data.update(values)
+    return module.build_config(unflatten(data))
+
+
+def test_lockstep_refuses_commands_without_a_stamp():
+    """Float64 and Float64MultiArray carry no stamp: refused with sync stamp (controller) and lockstep (simulator),
+    the message naming both parameters; WrenchStamped and JointState carry one and are taken."""
+    from auvms_control import controller_node
+    from auvms_sim import simulator_node
+    from auvms_sim.params import ParamError
+    for kind in ('float64_multi_array', 'float64_per_thruster'):
+        with pytest.raises(ParamError, match=f'^sync: .*thruster_command_type {kind} has no stamp.*sync latest'):
+            _config(controller_node, thruster_command_type=kind)
+        with pytest.raises(ParamError, match=f'^mode: .*thruster_command_type {kind} has no stamp.*free_run'):
+            _config(simulator_node, thruster_command_type=kind)
+        assert _config(controller_node, thruster_command_type=kind, sync='latest').iface.thruster_command_type == kind
+        assert _config(simulator_node, thruster_command_type=kind, mode='free_run').node.mode == 'free_run'
+    with pytest.raises(ParamError, match='^sync: .*joint_command_type float64_multi_array has no stamp'):
+        _config(controller_node, joint_command_type='float64_multi_array')
+    with pytest.raises(ParamError, match='^mode: .*joint_command_type float64_multi_array has no stamp'):
+        _config(simulator_node, joint_command_type='float64_multi_array')
+    assert _config(controller_node, thruster_command_type='wrench').node.sync == 'stamp'
+    assert _config(simulator_node, thruster_command_type='wrench').node.mode == 'lockstep'
+    # Names and frames are checked too.
+    for key, value, reason in (('joint_names', ['a'], 'expected 2 joint names'),
+                               ('joint_names', ['a', 'a'], 'distinct'),
+                               ('thruster_names', ['t1', 't2', 't3'], 'expected 4 thruster names'),
+                               ('world_frame', '/world', 'frame id'), ('base_frame', 'world', 'must differ'),
+                               ('thruster_command_type', 'pwm', 'must be one of joint_state'),
+                               ('thruster_topics', ['a', 'b bad', 'c', 'd'], 'not a valid topic name'),
+                               ('sync', 'sometimes', 'must be one of stamp, latest'),
+                               ('max_state_age', 0.0, 'must be > 0')):
+        with pytest.raises(ParamError, match=f'^{key}: .*{reason}'):
+            _config(controller_node, **{key: value})
+
+
+def test_controller_exits_naming_both_parameters(spawn):
+    proc = spawn(node_argv('controller', str(CONFIG), NS, {'thruster_command_type': 'float64_multi_array'}),
+                 name='controller')
+    assert proc.wait(timeout=60) == 2
+    err = proc.output()[1]
+    assert 'controller: bad parameter sync: ' in err and 'thruster_command_type float64_multi_array' in err, err
+    assert 'Traceback' not in err
+
+
+def test_simulator_takes_every_command_convention(spawn):
+    """Free run, one simulator per thruster convention side by side (joints as Float64MultiArray): the commanded
+    thrust and torque reach the plant (ground truth). The wrench [40 N, 0, 0] is allocated by the pseudo-inverse of
+    B: 20 N on each surge thruster."""
+    from geometry_msgs.msg import WrenchStamped
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64, Float64MultiArray
+    kinds = ('float64_multi_array', 'float64_per_thruster', 'wrench')
+    topics = ['thrusters/port/cmd_thrust', 'thrusters/stbd/cmd_thrust', 'thrusters/bow/cmd_thrust',
+              'thrusters/stern/cmd_thrust']
+    for kind in kinds:
+        over = {'mode': 'free_run', 'thruster_command_type': kind, 'joint_command_type': 'float64_multi_array',
+                'command_timeout': 2.0, 'world_frame': 'odom', 'base_frame': BASE}
+        if kind == 'float64_per_thruster':
+            over['thruster_topics'] = topics
+        spawn(node_argv('simulator', str(CONFIG), f'{NS}_{kind}', over), name=f'simulator-{kind}')
+    probe = Probe()
+    try:
+        truth, pubs = {}, {}
+        for kind in kinds:
+            ns = f'{NS}_{kind}'
+            truth[kind] = (probe.record(JointState, f'{ns}/ground_truth/thrusters'),
+                           probe.record(JointState, f'{ns}/ground_truth/joint_states'))
+            if kind == 'float64_multi_array':
+                pubs[kind] = [probe.publisher(Float64MultiArray, f'{ns}/cmd/thrusters')]
+            elif kind == 'float64_per_thruster':
+                pubs[kind] = [probe.publisher(Float64, f'{ns}/{t}') for t in topics]
+            else:
+                pubs[kind] = [probe.publisher(WrenchStamped, f'{ns}/cmd/wrench')]
+            pubs[kind].append(probe.publisher(Float64MultiArray, f'{ns}/cmd/joint_torques'))
+        probe.wait_matched([p for ps in pubs.values() for p in ps], timeout=60)
+        assert probe.spin_until(lambda: all(t[0] for t in truth.values()), 30), 'no ground truth'
+
+        def send():
+            for kind in kinds:
+                *thr, jt = pubs[kind]
+                if kind == 'float64_multi_array':
+                    thr[0].publish(Float64MultiArray(data=[20.0, 20.0, 0.0, 0.0]))
+                elif kind == 'float64_per_thruster':
+                    for p, f in zip(thr, (20.0, 20.0, 0.0, 0.0)):
+                        p.publish(Float64(data=f))
+                else:
+                    w = WrenchStamped()
+                    w.header.frame_id = BASE
+                    gt = truth[kind][0][-1][1]  # stamped with the simulator's current state: not stale
+                    w.header.stamp = gt.header.stamp
+                    w.wrench.force.x = 40.0
+                    thr[0].publish(w)
+                jt.publish(Float64MultiArray(data=[1.0, -0.5]))
+        end = time.monotonic() + 1.5
+        while time.monotonic() < end:
+            send()
+            probe.spin(0.05)
+        for kind in kinds:
+            thrust = truth[kind][0][-1][1].effort.tolist()
+            effort = truth[kind][1][-1][1].effort.tolist()
+            assert np.allclose(thrust, [20.0, 20.0, 0.0, 0.0], atol=0.05), (kind, thrust)
+            assert np.allclose(effort, [1.0, -0.5], atol=1e-3), (kind, effort)
+    finally:
+        probe.close()
