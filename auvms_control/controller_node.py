@@ -25,11 +25,13 @@ without velocity, the velocity is a first-order filtered (``velocity_filter`` s)
 their stamps (said on /diagnostics: ``joint_velocity: estimated``).
 
 The command convention (``thruster_command_type``, ``joint_command_type``; conversions.Interface): JointState
-effort (the default, the only one with a stamp: required by sync ``stamp``), Float64MultiArray (ros2_control
-forward command controllers, Stonefish), one Float64 per thruster (Gazebo's thruster plugin), or for the
-thrusters a WrenchStamped body wrench on ``cmd/wrench`` in base_frame (stacks with their own allocation: the
-wrench the allocated, saturated thrust makes, which is what the estimator takes as applied). Names and frames:
-``joint_names``, ``thruster_names``, ``world_frame``, ``base_frame``.
+effort (the default), Float64MultiArray (ros2_control forward command controllers, Stonefish), one Float64 per
+thruster (Gazebo's thruster plugin), or for the thrusters a WrenchStamped body wrench on ``cmd/wrench`` in
+base_frame (stacks with their own allocation: the wrench the allocated, saturated thrust makes, which is what the
+estimator takes as applied). sync ``stamp`` needs stamped commands (JointState, or WrenchStamped for the
+thrusters): another convention with it is refused at start, naming both parameters. Names and frames:
+``joint_names``, ``thruster_names``, ``world_frame``, ``base_frame``. docs/integration.md: which values suit
+which stack.
 
 Bad input is refused, counted on /diagnostics and warned about (throttled), never used: odom and joint_states
 that are not finite, malformed, in other frames or beyond the plausibility bounds (conversions); a state stamped
