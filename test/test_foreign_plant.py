@@ -456,3 +456,23 @@ def test_simulator_takes_every_command_convention(spawn):
             assert np.allclose(effort, [1.0, -0.5], atol=1e-3), (kind, effort)
     finally:
         probe.close()
+
+
+def test_lockstep_with_a_wrench_command(spawn):
+    """WrenchStamped carries the stamp: simulator (lockstep) and controller (sync stamp) close the loop on a body
+    wrench, the simulator allocating it; the run reaches its end with every command taken."""
+    import re
+    duration = 1.0
+    wrench = {'thruster_command_type': 'wrench'}
+    sim = spawn(node_argv('simulator', str(CONFIG), NS, {**wrench, 'duration': duration, 'lockstep_timeout': 0.2}),
+                name='simulator')
+    ctrl = spawn(node_argv('controller', str(CONFIG), NS, wrench), name='controller')
+    spawn(node_argv('trajectory', str(CONFIG), NS), name='trajectory')
+    try:
+        assert sim.wait(timeout=90) == 0, sim.output()[1][-3000:]
+    except Exception:  # noqa: BLE001 - the report shows the processes' output
+        pytest.fail('the lockstep run with a wrench command did not finish')
+    m = re.search(r'counters: (.*)$', sim.output()[1], re.M)
+    c = dict(kv.split('=', 1) for kv in m.group(1).split())
+    assert c['steps'] == str(int(round(duration * RATE))) and c['refused_commands'] == '0', c
+    assert ctrl.running() and 'Traceback' not in ctrl.output()[1]
