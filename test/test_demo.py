@@ -17,7 +17,7 @@ import pytest
 
 from auvms_control.rosenv import entry_point_argv, wait_for
 
-DURATION, SEED = 12.0, 3
+DURATION, SEED = 60.0, 3  # one lap of the circle: the whole demo, whose bag must replay exactly
 
 
 def _demo(spawn, out, *args, name='demo'):
@@ -72,6 +72,11 @@ def test_demo_over_ros_matches_the_offline_evaluation(spawn, tmp_path):
     err = proc.output()[1]
     assert f'{DURATION:.2f}/{DURATION:g} s sim (100 %)' in err  # the progress line reached the end
     _bag_holds_the_whole_run(out)
+    # The controller replayed offline on the bag gives the recorded commands, bit for bit, over the whole run.
+    from auvms_control.controller_replay import replay_controller
+    r = replay_controller(str(out / 'demo.mcap'), str(out / 'logs' / 'params.yaml'), SEED, tolerance=0.0)
+    assert r['compared'] == n and r['uncovered'] == 0 and r['missing_commands'] == 0, r
+    assert r['max_command_diff'] == 0.0 and r['first_difference'] is None, r
     # No node is left behind.
     assert not _processes_using(out)
 

@@ -12,12 +12,13 @@ import os
 import re
 import signal
 import sys
+import time
 from pathlib import Path
 
 import pytest
 
 from auvms_control.launch import (ENTRY_POINTS, Launcher, node_argv, scenario_parameters, write_params_file)
-from auvms_control.rosenv import entry_point_argv, wait_for
+from auvms_control.rosenv import entry_point_argv, scaled, wait_for
 
 REPO = Path(__file__).resolve().parent.parent
 CONFIG = REPO / 'config' / 'auvms.yaml'
@@ -78,16 +79,20 @@ node.create_subscription(Odometry, 'ground_truth/odom', odom('gt_odom'), qos)
 node.create_subscription(JointState, 'ground_truth/joint_states', js('gt_js', ('position', 'velocity', 'effort')), qos)
 node.create_subscription(Odometry, odom_topic, odom('odom'), qos)
 node.create_subscription(JointState, 'joint_states', js('js', ('position', 'velocity', 'effort')), qos)
-node.create_subscription(JointState, 'cmd/thrusters', js('thrusters', ('effort',)), qos)
-node.create_subscription(JointState, 'cmd/joint_torques', js('torques', ('effort',)), qos)
+cmds = [node.create_subscription(JointState, 'cmd/thrusters', js('thrusters', ('effort',)), qos),
+        node.create_subscription(JointState, 'cmd/joint_torques', js('torques', ('effort',)), qos)]
 node.create_subscription(DiagnosticArray, '/diagnostics', diag, qos)
 print('ready', flush=True)
 end = time.monotonic() + deadline
+said = False
 def done():
     return all(str(until) in data[k] for k in ('gt_odom', 'gt_js'))
 try:
     while not done() and time.monotonic() < end:
         rclpy.spin_once(node, timeout_sec=0.1)
+        if not said and all(c.get_publisher_count() for c in cmds):
+            said = True
+            print('commands matched', flush=True)  # the controller's publishers: the loop may start
     t_end = time.monotonic() + 0.3
     while time.monotonic() < t_end:
         rclpy.spin_once(node, timeout_sec=0.05)
@@ -104,6 +109,7 @@ import rclpy
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from builtin_interfaces.msg import Time
+from rclpy.duration import Duration
 
 ns = sys.argv[1]
 msgs = json.loads(sys.argv[2])   # [[topic, stamp_ns, names, effort], ...]
@@ -112,32 +118,34 @@ rclpy.init()
 node = rclpy.create_node('cmd_publisher', namespace=ns)
 qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 pubs = {t: node.create_publisher(JointState, t, qos) for t in {m[0] for m in msgs}}
-end = time.monotonic() + 30
+end = time.monotonic() + float(sys.argv[4])
 while any(p.get_subscription_count() < readers for p in pubs.values()) and time.monotonic() < end:
     rclpy.spin_once(node, timeout_sec=0.05)
-time.sleep(3.0)  # matched here; give the other side time to match us too (else the first messages are lost)
+# Matched on this (the writer's) side: from here a reliable writer delivers every sample it still holds (depth 10
+# > the messages sent), whenever the readers' side matches. Each one is acknowledged by every reader before the
+# next goes out, so the simulator takes them in this order across its two topics.
 for topic, stamp, names, effort in msgs:
     m = JointState()
     m.header.stamp = Time(sec=stamp // 1000000000, nanosec=stamp % 1000000000)
     m.name = names
     m.effort = [float(x) for x in effort]
     pubs[topic].publish(m)
-    time.sleep(0.05)
-time.sleep(1.0)
+    if not pubs[topic].wait_for_all_acked(Duration(seconds=float(sys.argv[4]))):
+        sys.exit(f'{topic}: not acknowledged')
 print('sent', len(msgs), flush=True)
 '''
 
 
 def _listener(spawn, tmp_path, name, until_ns, odom_topic='odom', deadline=50, ns=NS):
     out = tmp_path / f'{name}.json'
-    proc = spawn([sys.executable, '-c', LISTENER, ns, odom_topic, until_ns, out, deadline], name=name)
+    proc = spawn([sys.executable, '-c', LISTENER, ns, odom_topic, until_ns, out, scaled(deadline)], name=name)
     assert wait_for(lambda: 'ready' in proc.output()[0] or not proc.running(), 30), 'listener did not start'
     return proc, out
 
 
-def _matched(listener, timeout=30):
-    assert wait_for(lambda: 'first state' in listener.output()[0] or not listener.running(), timeout), \
-        'the simulator never reached the listener'
+def _matched(listener, timeout=30, line='first state'):
+    assert wait_for(lambda: line in listener.output()[0] or not listener.running(), timeout), \
+        f'the listener never printed {line!r}'
 
 
 def _node(spawn, name, *extra, params_file=CONFIG, overrides=None, remaps=None, proc_name=None, ns=NS):
@@ -176,9 +184,49 @@ def test_help_prints_usage_without_ros(exe, tmp_path, spawn):
 
 # --- lockstep -------------------------------------------------------------------------------------------------
 
-def _closed_loops(spawn, tmp_path, tags, duration, seed):
+def _set_when(changes, timeout=60):
+    """{namespace: (sim s, {parameter: value})}: set each run's controller parameters over ROS (its
+    set_parameters service) once its /clock passes that time; returns {namespace: the set_parameters results}."""
+    import rclpy
+    from rcl_interfaces.srv import SetParameters
+    from rclpy.parameter import Parameter
+    from rosgraph_msgs.msg import Clock
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    results = {}
+    try:
+        node = rclpy.create_node('param_setter', context=ctx)
+        now = {}
+        for ns in changes:
+            node.create_subscription(Clock, f'{ns}/clock',
+                                     lambda m, ns=ns: now.__setitem__(ns, m.clock.sec + m.clock.nanosec * 1e-9), 10)
+        ex = rclpy.executors.SingleThreadedExecutor(context=ctx)
+        ex.add_node(node)
+        end = time.monotonic() + scaled(timeout)
+        pending = dict(changes)
+        while pending and time.monotonic() < end:
+            ex.spin_once(timeout_sec=0.01)
+            for ns, (at, values) in list(pending.items()):
+                if now.get(ns, 0.0) < at:
+                    continue
+                cli = node.create_client(SetParameters, f'{ns}/controller/set_parameters')
+                assert cli.wait_for_service(timeout_sec=scaled(30))
+                req = SetParameters.Request(parameters=[Parameter(k, value=v).to_parameter_msg()
+                                                        for k, v in values.items()])
+                fut = cli.call_async(req)
+                ex.spin_until_future_complete(fut, timeout_sec=scaled(30))
+                results[ns] = (now[ns], [r.successful for r in fut.result().results])
+                del pending[ns]
+        assert not pending, f'the runs {sorted(pending)} never reached their change time'
+    finally:
+        rclpy.shutdown(context=ctx)
+    return results
+
+
+def _closed_loops(spawn, tmp_path, tags, duration, seed, changes=None):
     """Lockstep runs of simulator + controller + trajectory, side by side, one namespace and one /clock (remapped)
-    each; returns the listeners' records."""
+    each; returns the listeners' records. changes: {tag: (sim s, {controller parameter: value})} set over ROS
+    during the run (_set_when)."""
     until = int(round(duration * 1e9))
     common = {'simulation.seed': seed}
     deep = {'qos_depth': 500}  # the listener may fall behind the loop for a moment: it must not lose a state
@@ -193,12 +241,21 @@ def _closed_loops(spawn, tmp_path, tags, duration, seed):
         runs[tag] = (ns, clock, listener, out, sim)
     for tag, (ns, clock, listener, out, sim) in runs.items():
         _matched(listener)
+        ctrl = _node(spawn, 'controller', overrides={**common, **deep}, remaps=clock,
+                     proc_name=f'controller-{tag}', ns=ns)
+        runs[tag] += (ctrl,)
+    for tag, (ns, clock, listener, out, sim, ctrl) in runs.items():
+        # The controller answers nothing before it has a trajectory: the loop starts with the trajectory node,
+        # once the listener has the controller's commands too (else it misses the first ones).
+        _matched(listener, line='commands matched')
         # A long horizon: the trajectory node may match /clock only seconds after its first message.
         traj = _node(spawn, 'trajectory', overrides={**common, 'trajectory.horizon': 10.0}, remaps=clock,
                      proc_name=f'trajectory-{tag}', ns=ns)
-        ctrl = _node(spawn, 'controller', overrides={**common, **deep}, remaps=clock,
-                     proc_name=f'controller-{tag}', ns=ns)
-        runs[tag] += (traj, ctrl)
+        runs[tag] = runs[tag][:5] + (traj, ctrl)
+    if changes:
+        done = _set_when({runs[tag][0]: change for tag, change in changes.items()})
+        for ns, (at, ok) in done.items():
+            assert all(ok) and at < duration, (ns, at, ok)
     records = {}
     for tag, (ns, clock, listener, out, sim, traj, ctrl) in runs.items():
         assert _wait_exit(sim, 55) == 0
@@ -240,6 +297,32 @@ def test_lockstep_runs_are_deterministic(spawn, tmp_path):
 
 
 @pytest.mark.ros
+def test_gain_change_at_runtime_carries_the_run_over(spawn, tmp_path):
+    """A controller gain set over ROS mid-run rebuilds the law with the new parameters and carries the run over
+    (TaskSpaceController.continue_from: the null-space integral, the integral, the estimator state, the counters).
+    Set to the value it has, the change must leave the run exactly as it would have been: the lockstep state
+    streams of the two runs are identical, bit for bit, and so are the law's update counters. (Any state lost in
+    the rebuild, such as a null-space integral restarted from zero, changes the commands from there on.)"""
+    duration, seed = 3.0, 5
+    gamma = scenario_parameters(None)['controller']['gamma']
+    rec, until = _closed_loops(spawn, tmp_path, ('a', 'b'), duration, seed,
+                               changes={'b': (1.0, {'controller.gamma': [float(g) for g in gamma]})})
+    a, b = rec['a'], rec['b']
+    for key in ('gt_odom', 'gt_js', 'thrusters', 'torques'):
+        common = set(a[key]) & set(b[key])
+        assert len(common) > 0.9 * (until // _period_ns()[0]), key
+        assert all(a[key][s] == b[key][s] for s in common), f'{key}: the run changed with the rebuild'
+
+    # The law's counters go on: updates minus the node's answers stays what it is in the unchanged run (a counter
+    # restarted at the change would drop by the ~200 updates before it).
+    def offsets(r):
+        return {int(x['law_updates']) - int(x['answers']) for x in r['diagnostics']
+                if x['name'].endswith('/controller') and int(x['answers']) > 0}
+    assert offsets(b) and offsets(b) <= offsets(a) | {0}, (offsets(a), offsets(b))
+    assert 'parameters changed: controller.gamma' in (tmp_path / 'proc-logs' / 'controller-b.err').read_text()
+
+
+@pytest.mark.ros
 def test_lockstep_handshake_and_bad_commands(spawn, tmp_path):
     """Only a valid pair of commands stamped with the current state advances the simulator; bad ones are refused
     and counted, never integrated."""
@@ -260,7 +343,7 @@ def test_lockstep_handshake_and_bad_commands(spawn, tmp_path):
         ['cmd/thrusters', 0, thr, [10.0, 10.0, 0.0, 0.0]],          # stale now (stamp 0 is left behind)
     ]
     # Two readers of each topic: the listener and the simulator.
-    pub = spawn([sys.executable, '-c', PUBLISHER, NS, json.dumps(msgs), 2], name='publisher')
+    pub = spawn([sys.executable, '-c', PUBLISHER, NS, json.dumps(msgs), 2, scaled(30)], name='publisher')
     assert _wait_exit(pub, 40) == 0
     assert _wait_exit(listener, 30) == 0
     rec = json.loads(out.read_text())

@@ -155,10 +155,11 @@ def test_controller_zeroes_its_output_when_state_stops_and_resumes(spawn):
 # --- a controller killed and restarted; recorders killed and stopped -------------------------------------------
 
 def _recorder_counts(proc) -> dict:
-    """{topic: n} the recorder logged when it closed its bag ('  /topic: n' after 'closed ...')."""
+    """{topic: n} the recorder logged when it closed its bag ('  /topic: n (sequence a..b, k dropped)' after
+    'closed ...')."""
     err = proc.output()[1]
     tail = err[err.index('closed '):]
-    return {m.group(1): int(m.group(2)) for m in re.finditer(r'\]: +(/\S+): (\d+)$', tail, re.M)}
+    return {m.group(1): int(m.group(2)) for m in re.finditer(r'\]: +(/\S+): (\d+)(?: \(.*\))?$', tail, re.M)}
 
 
 def _gt_stamps(reader, topic):
