@@ -11,6 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
+from auvms_control.rosenv import scaled
+
 REPO = Path(__file__).resolve().parent.parent
 CONFIG = REPO / 'config' / 'auvms.yaml'
 NS = '/auvms'
@@ -68,7 +70,7 @@ class Probe:
                 return
 
     def spin_until(self, predicate, timeout: float) -> bool:
-        end = time.monotonic() + timeout
+        end = time.monotonic() + scaled(timeout)
         while not predicate():
             if time.monotonic() > end:
                 return False
@@ -120,7 +122,7 @@ def wait_diagnostics(probe, records, node: str, pred, timeout: float = 10.0) -> 
 
 def wait_log(proc, text: str, timeout: float = 60.0) -> None:
     """Wait until ``text`` is in the process's stderr (it must keep running meanwhile)."""
-    end = time.monotonic() + timeout
+    end = time.monotonic() + scaled(timeout)
     while text not in proc.output()[1]:
         assert proc.running() and time.monotonic() < end, f'{proc.name}: no {text!r}:\n{proc.output()[1][-3000:]}'
         time.sleep(0.05)

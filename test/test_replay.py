@@ -13,6 +13,8 @@ import time
 
 import pytest
 
+from auvms_control.rosenv import scaled
+
 pytestmark = pytest.mark.ros
 
 T0 = 1_700_000_000_000_000_000  # ns: recorded (wall) log times
@@ -57,7 +59,7 @@ def listener_main(argv):
 # --- helpers ---------------------------------------------------------------------------------------------------
 
 def _wait_for(predicate, timeout, what):
-    deadline = time.monotonic() + timeout
+    deadline = time.monotonic() + scaled(timeout)
     while time.monotonic() < deadline:
         if predicate():
             return

@@ -8,7 +8,7 @@ import uuid
 
 import pytest
 
-from auvms_control.rosenv import (NodeProcess, entry_point_argv, ros_environment, start_node,
+from auvms_control.rosenv import (NodeProcess, scaled, entry_point_argv, ros_environment, start_node,
                                   wait_for)
 
 TALKER = r'''
@@ -63,7 +63,7 @@ def test_message_passes_between_two_node_processes(spawn, ros_domain_id):
     token = uuid.uuid4().hex
     topic = f'auvms_smoke_{token[:8]}'
     wanted = 5
-    listener = spawn([sys.executable, '-c', LISTENER, topic, wanted, 60], name='listener')
+    listener = spawn([sys.executable, '-c', LISTENER, topic, wanted, scaled(60)], name='listener')
     talker = spawn([sys.executable, '-c', TALKER, topic, token], name='talker')
 
     assert listener.wait(timeout=90) == 0, 'listener got fewer messages than wanted before its deadline'
