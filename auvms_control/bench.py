@@ -254,7 +254,7 @@ def _run_nodes(ros: RosSide, env: dict, log_dir: str, mode: str, duration: float
     ros.status.clear()
     launcher = launch.Launcher(None, NAMESPACE, nodes, overrides, common, log_dir=log_dir, env=env,
                                realtime_priority=realtime_priority)
-    launcher.start()
+    launcher.start_recorded(tick=lambda: ros.spin(0.01))  # the recorder matched before the loop starts
     marks = []  # (steps, {node: cpu s}) at each new simulator status
 
     def tick():
@@ -280,7 +280,19 @@ def _run_nodes(ros: RosSide, env: dict, log_dir: str, mode: str, duration: float
     odom = _bag_count(overrides['recorder']['output'], f'{NAMESPACE}/odom')
     fraction = odom / (steps + 1) if steps is not None and odom is not None else None
     return {'ok': result.code == 0, 'reason': result.describe(), 'simulator': sim, 'recorder': rec, 'cpu': cpu,
-            'realtime': dict(launcher.realtime), 'recorded_odom_fraction': fraction}
+            'realtime': dict(launcher.realtime), 'recorded_odom_fraction': fraction,
+            'dropped_samples': _recorder_dropped(os.path.join(log_dir, 'recorder.err'))}
+
+
+def _recorder_dropped(log_path: str) -> int | None:
+    """The samples the recorder counted as never received (its closing summary line), None if it has none."""
+    import re
+    try:
+        with open(log_path, encoding='utf-8', errors='replace') as fh:
+            m = re.search(r'closed .*, (\d+) dropped samples', fh.read())
+    except OSError:
+        return None
+    return int(m.group(1)) if m else None
 
 
 def _float(d: dict, key: str):
@@ -324,6 +336,7 @@ def bench_lockstep(ros: RosSide, env: dict, log_dir: str, duration: float = 30.0
            'lockstep_cpu_us_per_period': r['cpu']}
     if r['recorded_odom_fraction'] is not None:
         out['lockstep_recorded_odom_fraction'] = r['recorded_odom_fraction']
+    out['lockstep_dropped_samples'] = r['dropped_samples']
     if not r['ok'] or rtf is None:
         out['lockstep_error'] = r['reason'] if not r['ok'] else 'no simulator diagnostics'
     return out
@@ -342,6 +355,7 @@ def bench_latency(ros: RosSide, env: dict, log_dir: str, duration: float = 8.0,
         out['latency_error'] = r['reason'] if not r['ok'] else 'no latency on the simulator diagnostics'
     if r['recorded_odom_fraction'] is not None:
         out['free_run_recorded_odom_fraction'] = r['recorded_odom_fraction']
+    out['free_run_dropped_samples'] = r['dropped_samples']  # what the recorder said it lost (never silent)
     if realtime_priority:
         out['realtime'] = r['realtime']
     return out
@@ -599,6 +613,8 @@ def format_table(res: dict) -> str:
             'µs state -> commands at the simulator', digits=0)
         cpu_row('lockstep_cpu_us_per_period')
         fraction_row('lockstep_recorded_odom_fraction')
+        row('  lockstep_dropped_samples', res.get('lockstep_dropped_samples'), 'samples the recorder counted lost',
+            digits=0)
     if 'ros_lockstep_thin_rtf' in res:
         row('ros_lockstep_thin_rtf', res['ros_lockstep_thin_rtf'],
             f'x real time, observer topics every {res["thin_period_s"]:g} s', key='ros_lockstep_rtf')
@@ -617,6 +633,8 @@ def format_table(res: dict) -> str:
         row('latency_us p99', lat.get('p99'), 'µs', key='latency_p99_us', digits=0)
         cpu_row('free_run_cpu_us_per_period')
         fraction_row('free_run_recorded_odom_fraction')
+        row('  free_run_dropped_samples', res.get('free_run_dropped_samples'), 'samples the recorder counted lost',
+            digits=0)
     if 'rt_latency_us' in res:
         lat = res['rt_latency_us']
         refused = [str(v) for v in res.get('rt_realtime', {}).values() if v is not True]
