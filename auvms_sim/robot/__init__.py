@@ -1,0 +1,12 @@
+"""Any vehicle-manipulator from a URDF (issue 12): description, general dynamics, compiled kernel.
+
+* ``description``: URDF (links, joints, inertias, visuals) + one YAML section (hydrodynamics, thrusters, joint
+  motors and friction, sensors, environment) -> a typed, validated ``RobotDescription``.
+* ``dynamics``: the reference model (Pinocchio + NumPy, free functions over (model, data) in Pinocchio's style,
+  Fossen's names): M(q), C(q, nu) nu, D(nu_r) nu_r, g(eta), friction, B, forward dynamics, RK4 on the tangent
+  space, energies.
+* ``kernel``: the same equations compiled (numba): Featherstone RNEA + CRBA over the joint-tree arrays of the
+  Pinocchio model, hydrodynamics in the same loop.
+
+No rclpy, no auvms_control.
+"""
