@@ -431,6 +431,12 @@ def run(args) -> int:
                        'trajectory.start_time': 0.0, 'trajectory.horizon': TRAJECTORY_HORIZON},
     }
     nodes = ['simulator', 'controller', 'trajectory', 'recorder']
+    from auvms_sim.state_publisher_node import tf2_msgs_problem
+    problem = tf2_msgs_problem()
+    if problem:  # the run goes on without /tf: nothing of the loop needs it
+        print(f'auvms demo: no /tf in the bag: {problem}', file=sys.stderr)
+    else:
+        nodes.append('state_publisher')  # /tf, /tf_static, robot_description: the robot in Foxglove from the bag
     bag = os.path.join(out, 'demo.mcap')
     if os.path.exists(bag):
         raise UserError(f'{bag} exists (an earlier run): give another --out, or remove it')

@@ -40,10 +40,13 @@ ENTRY_POINTS = {
     'controller': 'auvms_control.controller_node:main',
     'trajectory': 'auvms_control.trajectory_node:main',
     'recorder': 'auvms_sim.recorder_node:main',
+    'state_publisher': 'auvms_sim.state_publisher_node:main',
 }
+# The state publisher (/tf, robot_description) draws the true robot: it reads the ground truth.
+STATE_PUBLISHER_REMAPS = {'odom': 'ground_truth/odom', 'joint_states': 'ground_truth/joint_states'}
 DEFAULT_NODES = ('simulator', 'controller', 'trajectory')
 PRIMARY = 'simulator'
-STOP_ORDER = ('controller', 'trajectory', 'simulator', 'recorder')  # recorder last: it keeps the end
+STOP_ORDER = ('controller', 'trajectory', 'state_publisher', 'simulator', 'recorder')  # recorder last: the end
 DEFAULT_NAMESPACE = '/auvms'
 TAIL_LINES = 20
 # The node whose first message starts a lockstep loop: the controller answers no state before it has a trajectory.
@@ -226,7 +229,9 @@ class Launcher:
                 # The run's whole contract by name and type: the recorder subscribes before any publisher exists.
                 rec.update(contract.recorder_parameters(self.namespace, self.nodes))
         self.common = common or {}
-        self.remaps = remaps or {}
+        self.remaps = {k: dict(v) for k, v in (remaps or {}).items()}
+        if 'state_publisher' in self.nodes:
+            self.remaps.setdefault('state_publisher', dict(STATE_PUBLISHER_REMAPS))
         self.env = ros_environment(env, domain_id)
         self.echo = echo
         if not 0 <= int(realtime_priority) <= 99:
@@ -400,6 +405,9 @@ def main(argv=None) -> int:
     ap.add_argument('--duration', type=float, default=0.0, help='sim s, then stop (0: until Ctrl-C)')
     ap.add_argument('--seed', type=int, help='simulation.seed for every node')
     ap.add_argument('--record', nargs='?', const='', metavar='BAG', help='also run the recorder (output BAG)')
+    ap.add_argument('--tf', action='store_true',
+                    help='also run the state publisher: /tf, /tf_static and robot_description from the URDF, for '
+                         'RViz and Foxglove (and in the bag with --record)')
     ap.add_argument('--log-dir', help='node logs and the parameter file (default: a temporary directory)')
     ap.add_argument('--quiet', action='store_true', help="do not echo the nodes' output")
     ap.add_argument('--realtime-priority', type=int, default=0, metavar='N',
@@ -424,6 +432,13 @@ def main(argv=None) -> int:
         sim['real_time_factor'] = args.real_time_factor
     per.setdefault('controller', {}).setdefault('wait_for_trajectory', not args.free_run)
     nodes = list(DEFAULT_NODES)
+    if args.tf:
+        from auvms_sim.state_publisher_node import tf2_msgs_problem
+        problem = tf2_msgs_problem()
+        if problem:
+            print(f'launch: --tf: {problem}', file=sys.stderr)
+            return 2
+        nodes.append('state_publisher')
     if args.record is not None:
         nodes.append('recorder')
         if args.record:

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .nodeutil import EXIT_BAD_PARAMS, TypedParameters, defaults_of, field_docs, run_node, usage_text, wants_help
-from .params import ParamError, _i, _s, config_dir, from_dict
+from .params import ParamError, _f, _i, _s, config_dir, from_dict
 
 NODE_NAME = 'state_publisher'
 URDF_NAME = 'auvms_planar.urdf'
@@ -38,7 +38,7 @@ SUMMARY = ('Publishes the URDF on robot_description, its fixed joints on /tf_sta
 TOPICS = (
     'robot_description  (pub) std_msgs/String: the URDF; reliable, transient local, depth 1',
     '/tf_static         (pub) tf2_msgs/TFMessage: fixed joints; reliable, transient local, depth 1',
-    '/tf                (pub) tf2_msgs/TFMessage: world_frame -> base_frame, and the moving joints; depth 100',
+    '/tf                (pub) tf2_msgs/TFMessage: world_frame -> base_frame, and the moving joints; depth qos_depth',
     'odom               (sub) nav_msgs/Odometry: the vehicle pose in world_frame',
     'joint_states       (sub) sensor_msgs/JointState: joint positions (any order; others ignored)',
 )
@@ -55,7 +55,13 @@ class StatePublisherParams:
     robot_description_file: str = _s(default_urdf_path(), doc='URDF file (default: the shipped planar AUVMS)')
     world_frame: str = _s('world', doc='the fixed frame of odom (parent of base_frame on /tf)')
     base_frame: str = _s('base_link', doc='the vehicle frame: the root link of the URDF')
-    qos_depth: int = _i(10, 'pos', 'keep-last depth of the odom and joint_states subscriptions')
+    # 500 as the simulator's: at lockstep speed (thousands of states per wall second) a recorder starved of CPU
+    # for a moment must not lose /tf, and this node must not lose states (a reader's queue overflows silently).
+    qos_depth: int = _i(500, 'pos', 'keep-last depth of the odom and joint_states subscriptions and of /tf')
+    # As robot_state_publisher's publish_frequency (20 Hz): a viewer needs no more, and a lockstep run sends
+    # thousands of states per wall second (each /tf message costs every reader, the recorder first).
+    publish_period: float = _f(0.05, 'nonneg', 's of the states\' stamps between /tf messages of each input '
+                                               '(odom; joint_states); 0 = one per message')
 
 
 # --- URDF and kinematics (no rclpy) -----------------------------------------------------------------------------
@@ -292,11 +298,13 @@ def _make_node():
             self.counts = {'odom': 0, 'joint_states': 0, 'tf': 0, 'refused': 0}
             self._warned_at = {}
             self._odom_frame_warned = False
+            self._due = {'odom': None, 'joint_states': None}  # ns: next stamp to publish (publish_period)
 
             self.pub_description = self.create_publisher(String, 'robot_description', latched)
             self.pub_static = self.create_publisher(TFMessage, '/tf_static', latched)
             self.pub_tf = self.create_publisher(TFMessage, '/tf', QoSProfile(
-                depth=100, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE))
+                depth=self.cfg.qos_depth, reliability=ReliabilityPolicy.RELIABLE,
+                durability=DurabilityPolicy.VOLATILE))
             qos = QoSProfile(depth=self.cfg.qos_depth, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.VOLATILE)
             self.create_subscription(Odometry, 'odom', self._on_odom, qos)
@@ -331,6 +339,8 @@ def _make_node():
                 self.get_logger().warning(f'odom is in frame {msg.header.frame_id!r}: published as '
                                           f'{self.cfg.world_frame} -> {self.cfg.base_frame} (world_frame)')
             self.counts['odom'] += 1
+            if not self._is_due('odom', msg.header.stamp):
+                return
             self.pub_tf.publish(TFMessage(transforms=[
                 transform(msg.header.stamp, self.cfg.world_frame, self.cfg.base_frame, t, r / norm)]))
             self.counts['tf'] += 1
@@ -348,10 +358,23 @@ def _make_node():
             if not values:
                 return
             stamp = msg.header.stamp
+            if not self._is_due('joint_states', stamp):
+                return
             self.pub_tf.publish(TFMessage(transforms=[
                 transform(stamp, j.parent, j.child, *j.transform(values[j.name]))
                 for j in self.robot.moving if j.name in values]))
             self.counts['tf'] += 1
+
+        def _is_due(self, key, stamp):
+            """Whether a state stamped ``stamp`` is published: every publish_period of stamps (a stamp before the
+            last one published, a restarted source, starts over)."""
+            ns = int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+            due = self._due[key]
+            period = int(round(self.cfg.publish_period * 1e9))
+            if due is not None and due - period <= ns < due:
+                return False
+            self._due[key] = ns + period
+            return True
 
         def on_shutdown(self):
             c = self.counts

@@ -33,6 +33,10 @@ CONTRACT = (
     Topic('controller/tracking_error', 'geometry_msgs/msg/Vector3Stamped', 'controller'),
     Topic('controller/disturbance_estimate', 'geometry_msgs/msg/Vector3Stamped', 'controller'),
     Topic('trajectory', 'trajectory_msgs/msg/MultiDOFJointTrajectory', 'trajectory', transient_local=True),
+    # robot_state_publisher's topics (auvms_sim.state_publisher_node), from the robot's URDF
+    Topic('robot_description', 'std_msgs/msg/String', 'state_publisher', transient_local=True),
+    Topic('/tf_static', 'tf2_msgs/msg/TFMessage', 'state_publisher', transient_local=True),
+    Topic('/tf', 'tf2_msgs/msg/TFMessage', 'state_publisher'),
     Topic('/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray', ''),
 )
 BY_NAME = {t.name: t for t in CONTRACT}

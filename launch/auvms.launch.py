@@ -1,5 +1,5 @@
 """ros2 launch auvms auvms.launch.py [scenario:=auvms.yaml] [namespace:=auvms] [mode:=lockstep] [duration:=0.0]
-                                    [record:=false]
+                                    [record:=false] [tf:=false]
 
 For a full ROS 2 Jazzy install (colcon build, then `. install/setup.sh`). It starts the same processes with the
 same arguments as the project's own launcher (`python -m auvms_control.launch`, which needs no `ros2` CLI):
@@ -35,6 +35,10 @@ def generate_launch_description():
                       parameters=[scenario])
     recorder = Node(package='auvms', executable='recorder', namespace=namespace, output='screen',
                     condition=IfCondition(LaunchConfiguration('record')))
+    # /tf, /tf_static and robot_description from the URDF, drawing the true robot (ground truth)
+    state_publisher = Node(package='auvms', executable='state_publisher', namespace=namespace, output='screen',
+                           remappings=[('odom', 'ground_truth/odom'), ('joint_states', 'ground_truth/joint_states')],
+                           condition=IfCondition(LaunchConfiguration('tf')))
     return LaunchDescription([
         DeclareLaunchArgument('scenario', default_value=DEFAULT_SCENARIO,
                               description='parameter file in share/auvms/config'),
@@ -42,7 +46,8 @@ def generate_launch_description():
         DeclareLaunchArgument('mode', default_value='lockstep', description='lockstep | free_run'),
         DeclareLaunchArgument('duration', default_value='0.0', description='sim s; 0 = until Ctrl-C'),
         DeclareLaunchArgument('record', default_value='false', description='also run the recorder'),
-        simulator, controller, trajectory, recorder,
+        DeclareLaunchArgument('tf', default_value='false', description='also run the state publisher (/tf)'),
+        simulator, controller, trajectory, recorder, state_publisher,
         # The simulator ending (duration reached, or a failure) ends the launch.
         RegisterEventHandler(OnProcessExit(target_action=simulator, on_exit=[EmitEvent(event=Shutdown())])),
     ])

@@ -100,13 +100,26 @@ def _bag_holds_the_whole_run(out):
         name = full_name(t.name, '/auvms')
         if not t.publisher:  # /diagnostics: several writers, no single sequence
             continue
-        if t.name != 'markers':  # (a MarkerArray has no header of its own)
+        if t.publisher == 'state_publisher' and name not in reader.topics:
+            from auvms_sim.state_publisher_node import tf2_msgs_problem
+            assert tf2_msgs_problem(), f'{name}: not recorded although tf2_msgs is installed'
+            continue
+        if t.name not in ('markers', 'robot_description', '/tf', '/tf_static'):  # (no header of their own)
             assert name in first and first[name] <= 0.005, (name, first.get(name))
         count = reader.topics[name].count
         m = re.search(rf'  {re.escape(name)}: (\d+) \(sequence (\d+)\.\.(\d+), (\d+) dropped\)', log)
         assert m, (name, log[-2000:])
         assert tuple(map(int, m.groups())) == (count, 1, count, 0), (name, m.group(0))
     assert '0 dropped samples' in log
+    # The robot for a viewer: the URDF, and a world -> ... -> end_effector chain at every true state.
+    if '/tf' in reader.topics:
+        assert reader.topics['/auvms/robot_description'].count == 1
+        # one per 0.05 s of stamps (publish_period, robot_state_publisher's 20 Hz) for the vehicle and for the arm
+        assert reader.topics['/tf'].count >= 2 * int(DURATION / 0.05)
+        frames = {(tr.header.frame_id, tr.child_frame_id) for _, d in reader.decoded_messages(['/tf', '/tf_static'])
+                  for tr in d.transforms}
+        assert {('world', 'base_link'), ('base_link', 'link1'), ('link1', 'link2'),
+                ('link2', 'end_effector')} <= frames, frames
 
 
 def _processes_using(path) -> list:
