@@ -78,12 +78,14 @@ thrusters:
   - {name: T7, position: [-0.12, -0.218, 0.0], direction: [0.0, 0.0, 1.0], max_forward: 50.0, max_reverse: 40.0, time_constant: 0.1}
   - {name: T8, position: [-0.12, 0.218, 0.0], direction: [0.0, 0.0, 1.0], max_forward: 50.0, max_reverse: 40.0, time_constant: 0.1}
 
-# Joint motors and friction (approximate, [RA5] class): ~9 N m, ~0.5 rad/s; our friction guesses.
+# Joint motors and friction (approximate, [RA5] class): ~9 N m, ~0.5 rad/s; our friction guesses. armature: the
+# rotor inertia reflected through the gear (our guess, ~5e-7 kg m^2 x 100^2); without it the wrist roll
+# (1.35e-5 kg m^2 about its axis) with its friction is a ~1e5 1/s mode no 1 kHz explicit integrator can take.
 joints:
-  joint1: {max_torque: 9.0, time_constant: 0.02, coulomb_friction: 0.05, viscous_friction: 0.2, max_velocity: 0.5}
-  joint2: {max_torque: 9.0, time_constant: 0.02, coulomb_friction: 0.05, viscous_friction: 0.2, max_velocity: 0.5}
-  joint3: {max_torque: 9.0, time_constant: 0.02, coulomb_friction: 0.05, viscous_friction: 0.2, max_velocity: 0.5}
-  joint4: {max_torque: 9.0, time_constant: 0.02, coulomb_friction: 0.02, viscous_friction: 0.1, max_velocity: 0.5}
+  joint1: {max_torque: 9.0, time_constant: 0.02, coulomb_friction: 0.05, viscous_friction: 0.2, max_velocity: 0.5, armature: 0.005}
+  joint2: {max_torque: 9.0, time_constant: 0.02, coulomb_friction: 0.05, viscous_friction: 0.2, max_velocity: 0.5, armature: 0.005}
+  joint3: {max_torque: 9.0, time_constant: 0.02, coulomb_friction: 0.05, viscous_friction: 0.2, max_velocity: 0.5, armature: 0.005}
+  joint4: {max_torque: 9.0, time_constant: 0.02, coulomb_friction: 0.02, viscous_friction: 0.1, max_velocity: 0.5, armature: 0.005}
 friction_smoothing: 0.01        # rad/s
 
 sensors:                        # seeded Gaussian noise (std)

@@ -19,7 +19,8 @@ YAML (plain nested mapping; every key checked at load, errors name the dotted ke
                   volume m^3, center_of_buoyancy [3] (link frame),
                   cylinder: {origin [3], axis [3], length, radius, drag_coefficient, added_mass_coefficient}}}
     thrusters:   [{name, link, position [3], direction [3], max_forward N, max_reverse N, time_constant s}]
-    joints:      {<joint>: {max_torque, time_constant, coulomb_friction, viscous_friction, max_velocity}}
+    joints:      {<joint>: {max_torque, time_constant, coulomb_friction, viscous_friction, max_velocity,
+                  armature (reflected rotor inertia, kg m^2)}}
     friction_smoothing: rad/s (Coulomb sign(w) ~ tanh(w / this))
     sensors:     {position_noise [3], attitude_noise [3], velocity_noise [6], joint_position_noise,
                   joint_velocity_noise, time_constant}
@@ -93,6 +94,8 @@ class JointActuation:
     coulomb_friction: float       # N m
     viscous_friction: float       # N m s/rad
     max_velocity: float           # rad/s (documentation of the motor; not enforced by the dynamics)
+    armature: float = 0.0         # kg m^2: the motor's rotor inertia reflected through its gear (Pinocchio's
+                                  # model.armature; added to M's diagonal by CRBA)
 
 
 @dataclass(frozen=True)
@@ -140,7 +143,12 @@ class RobotDescription:
         return dataclasses.replace(self, environment=dataclasses.replace(self.environment, **ch))
 
     def build_model(self) -> pin.Model:
-        return build_pinocchio_model(self.urdf, self.root, self.environment.gravity)
+        model = build_pinocchio_model(self.urdf, self.root, self.environment.gravity)
+        armature = np.zeros(model.nv)
+        for j in self.joints:
+            armature[model.joints[model.getJointId(j.name)].idx_v] = j.armature
+        model.armature = armature
+        return model
 
 
 def root_joint(root: str):
@@ -310,13 +318,14 @@ def description_from_dict(data: dict, base_dir: str = '.') -> RobotDescription:
         if name not in jd:
             raise ParamError(key, 'missing: every movable URDF joint needs its motor and friction')
         s = _mapping(key, jd[name], {'max_torque', 'time_constant', 'coulomb_friction', 'viscous_friction',
-                                     'max_velocity'}, ('max_torque', 'time_constant'))
+                                     'max_velocity', 'armature'}, ('max_torque', 'time_constant'))
         joints.append(JointActuation(
             name, _num(f'{key}.max_torque', s['max_torque'], 'pos'),
             _num(f'{key}.time_constant', s['time_constant'], 'nonneg'),
             _num(f'{key}.coulomb_friction', s.get('coulomb_friction', 0.0), 'nonneg'),
             _num(f'{key}.viscous_friction', s.get('viscous_friction', 0.0), 'nonneg'),
-            _num(f'{key}.max_velocity', s.get('max_velocity', 1e9), 'pos')))
+            _num(f'{key}.max_velocity', s.get('max_velocity', 1e9), 'pos'),
+            _num(f'{key}.armature', s.get('armature', 0.0), 'nonneg')))
 
     dist = _mapping('environment.disturbance', e.get('disturbance', {}), {'vehicle_wrench', 'joint_torques'})
     env = Environment(
