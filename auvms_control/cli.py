@@ -16,6 +16,7 @@ SUBCOMMANDS = {
     'replay': ('auvms_sim.replay_node', 'play a bag back onto its topics with /clock'),
     'replay-controller': ('auvms_control.controller_replay', 're-run the law on a bag, compare with its commands'),
     'bench': ('auvms_control.bench', 'speed figures: core and ROS real-time factors, latency, recorder'),
+    'benchmark': ('auvms_control.benchmark', 'every variant on the benchmark scenarios and seeds, offline, in parallel'),
 }
 
 

@@ -43,6 +43,14 @@ Variants (``variant``), the four of SPEC §3:
 ``nullspace: true`` adds the same null-space term to the other three as well (ablation: the baselines with the
 default's redundancy resolution; ``paper`` + nullspace = ``paper_nullspace``).
 
+Two baselines for ``auvms benchmark`` (issue 14), both with the same null-space term and the same allocation
+and actuator limits:
+* ``pid_nullspace``: ``pid`` + the null-space term (= ``pid`` with ``nullspace: true``).
+* ``smc``: task-space sliding mode with a boundary layer, of the kind UUV stacks ship (model-based, no
+  estimator, no integral): s = mu_tilde_dot + Lambda mu_tilde,
+  tau_ct = M_mu (mu_ddot_d + Lambda mu_tilde_dot + K s + eta sat(s / phi)) + N_mu, sat clipping each component
+  to +-1 (phi: the boundary layer, m/s; eta: the switching gain, m/s^2), + the null-space term.
+
 Tuning (paper scenario, ``auvms evaluate``): Gamma = 2, Kc = 3, Ko = 40 at 200 Hz. The task error is set by the
 thruster lag and joint friction (stick-slip of the held posture); the estimate's error by sensor noise, which
 reaches tau_ct through M_mu (2 Gamma + Kc) mu_tilde_dot: lower Gamma and Kc keep the estimate within ~6 % at the
@@ -72,9 +80,14 @@ from . import fastlaw
 from .estimator import FORMS, UncertaintyEstimator
 from .task_model import ModelTerms, TaskModel  # noqa: F401 (ModelTerms: re-exported for the tools)
 
-VARIANTS = ('pid', 'paper_no_estimator', 'paper', 'paper_nullspace')
+PAPER_VARIANTS = ('pid', 'paper_no_estimator', 'paper', 'paper_nullspace')  # SPEC §3's four (auvms evaluate)
+VARIANTS = PAPER_VARIANTS + ('pid_nullspace', 'smc')                        # + the benchmark's baselines
 ESTIMATOR_VARIANTS = ('paper', 'paper_nullspace')
-GAIN_KEYS = ('gamma', 'kc', 'ko', 'pid_kp', 'pid_ki', 'pid_kd')
+PID_VARIANTS = ('pid', 'pid_nullspace')
+NULLSPACE_VARIANTS = ('paper_nullspace', 'pid_nullspace', 'smc')  # the null-space term whatever ``nullspace`` says
+GAIN_KEYS = ('gamma', 'kc', 'ko', 'pid_kp', 'pid_ki', 'pid_kd', 'smc_lambda', 'smc_k')
+# law kinds of the compiled path (fastlaw.law's ``kind``)
+KIND_MODEL, KIND_PID, KIND_SMC = range(3)
 INPUT_SHAPES = [(NQ,), (NQ,), (2,), (2,), (2,)]  # q, q_dot, mu_d, mu_dot_d, mu_ddot_d
 
 
@@ -91,6 +104,10 @@ class ControllerParams:
     pid_kp: list = _v([400.0, 400.0], None, None, 'pid variant: N/m (SPD)')
     pid_ki: list = _v([400.0, 400.0], None, None, 'pid variant: N/(m s) (SPD)')
     pid_kd: list = _v([100.0, 100.0], None, None, 'pid variant: N s/m (SPD)')
+    smc_lambda: list = _v([2.0, 2.0], None, None, 'smc variant: Lambda of the surface s = e_dot + Lambda e, 1/s (SPD)')
+    smc_k: list = _v([3.0, 3.0], None, None, 'smc variant: K on s, 1/s (SPD)')
+    smc_eta: float = _f(0.5, 'nonneg', 'smc variant: switching gain, m/s^2 (times M_mu)')
+    smc_phi: float = _f(0.02, 'pos', 'smc variant: boundary layer of s, m/s (sat(s / phi) for sign(s))')
     integral_limit: float = _f(0.05, 'pos', 'm s, anti-windup clamp of each component of int(mu_tilde)')
     estimator: str = _s('corrected', FORMS, "eta_dot: corrected (SPEC §3); printed/no_mdot only to show why")
     estimate_limit: float = _f(500.0, 'pos', 'N, |tau_dis_hat| is clamped to this')
@@ -117,7 +134,12 @@ class ControllerParams:
 
     @property
     def uses_nullspace(self) -> bool:
-        return self.nullspace or self.variant == 'paper_nullspace'
+        return self.nullspace or self.variant in NULLSPACE_VARIANTS
+
+    @property
+    def kind(self) -> int:
+        """KIND_PID (pid, pid_nullspace), KIND_SMC (smc) or KIND_MODEL (the paper's law, eq. 10)."""
+        return KIND_PID if self.variant in PID_VARIANTS else KIND_SMC if self.variant == 'smc' else KIND_MODEL
 
 
 def gain_matrix(values, key: str = 'gain') -> np.ndarray:
@@ -200,6 +222,7 @@ class TaskSpaceController:
         self.two_Gamma = 2.0 * self.Gamma
         self.Kc = params.gain('kc')
         self.Kp, self.Ki, self.Kd = (params.gain(k) for k in ('pid_kp', 'pid_ki', 'pid_kd'))
+        self.Lambda, self.Ks = params.gain('smc_lambda'), params.gain('smc_k')
         self.estimator = UncertaintyEstimator(params.gain('ko'), params.estimator, params.estimate_limit)
         self.K0 = np.array(params.nullspace_stiffness, float)
         self.D0 = np.array(params.nullspace_damping, float)
@@ -209,9 +232,10 @@ class TaskSpaceController:
             # fastlaw.law's constants, in its order
             self._law_constants = (
                 self.task.terms.P, np.array([self.two_Gamma, self.Gamma2, self.Kc, self.Kp, self.Ki, self.Kd,
-                                             self.estimator.Ko]),
+                                             self.estimator.Ko, self.Lambda, self.Ks]),
                 np.array([self.K0, self.D0, self.I0]), np.array(params.posture, float),
-                params.variant == 'pid', params.has_estimator, params.uses_nullspace, FORMS.index(params.estimator),
+                params.kind, params.has_estimator, params.uses_nullspace, FORMS.index(params.estimator),
+                params.smc_eta, params.smc_phi,
                 params.integral_limit, params.nullspace_integral_limit, self.estimator.limit,
                 self.allocation.max_force, self.max_torque, self.allocation.B, self.allocation.subset_pinvs())
         else:
@@ -314,8 +338,13 @@ class TaskSpaceController:
         tau_hat = est.estimate(M_mu, mu_dot) if use_est else np.zeros(2)
 
         chi = e_dot + self.two_Gamma @ e + self.Gamma2 @ integral
-        if p.variant == 'pid':
+        if p.kind == KIND_PID:
             tau_ct = self.Kp @ e + self.Ki @ integral + self.Kd @ e_dot
+        elif p.kind == KIND_SMC:
+            # s = e_dot + Lambda e; tau_ct = M_mu (mu_ddot_d + Lambda e_dot + K s + eta sat(s / phi)) + N_mu
+            s_surf = e_dot + self.Lambda @ e
+            v = mudd_d + self.Lambda @ e_dot + self.Ks @ s_surf + p.smc_eta * np.clip(s_surf / p.smc_phi, -1.0, 1.0)
+            tau_ct = M_mu @ v + tm['N_mu']
         else:
             mudd_r = mudd_d + self.two_Gamma @ e_dot + self.Gamma2 @ e
             tau_ct = M_mu @ (mudd_r + self.Kc @ chi) - tau_hat + tm['N_mu']

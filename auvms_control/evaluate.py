@@ -32,7 +32,7 @@ from auvms_sim.params import ParamError, load_yaml, plant_params
 from auvms_sim.plant import Plant
 
 from .cli import UserError
-from .controller import VARIANTS, TaskSpaceController, control_norm, controller_params
+from .controller import NULLSPACE_VARIANTS, PAPER_VARIANTS, VARIANTS, TaskSpaceController, control_norm, controller_params
 from .task_model import ModelTerms
 from .trajectory import Trajectory, trajectory_params
 
@@ -99,18 +99,27 @@ def _scenario(scenario):
 
 
 def run_closed_loop(scenario='auvms.yaml', variant: str | None = None, duration: float | None = None,
-                    seed: int | None = None, controller_overrides: dict | None = None) -> dict:
+                    seed: int | None = None, controller_overrides: dict | None = None, *,
+                    plant: 'PlantParams | None' = None, events=None, start_offset=None,
+                    disturbance_reference: bool = True) -> dict:
     """Plant + controller + trajectory in closed loop; returns the time series and their ``metrics``.
 
     scenario: a file name/path (``ideal``, ``config/auvms.yaml``) or a loaded scenario dict. variant: overrides
     ``controller.variant``. duration: s (default: the trajectory's, 60 s). seed: sensor noise and the random
     initial estimate (default ``simulation.seed``). controller_overrides: ``controller:`` keys to replace.
+    The benchmark's hooks (``auvms benchmark``; the defaults leave the loop as it was): plant: PlantParams of the
+    plant instead of the scenario's (parameter spread: the controller keeps the scenario's model); events:
+    ``events(plant, t)`` called once per control period before the plant advances from time t (time-varying
+    disturbance, current, payload, thruster faults through ``Plant.set_conditions``); start_offset: the
+    trajectory starts at the initial end effector + this (m, world), so the run starts with that error;
+    disturbance_reference: False skips the noise-free tau_dis (no disturbance_estimate_error, faster).
     Series (one row per control update, at its time t): t, mu_d, mu (true), error (true), error_measured,
-    control_norm, thrusters, joint_torques, tau_dis_hat, tau_dis (estimator variants), q (true).
+    control_norm, thrusters, joint_torques, tau_dis_hat, tau_dis (estimator variants), q (true), saturated.
     """
     data = _scenario(scenario)
     try:
         pp = plant_params(data)
+        plant_pp = pp if plant is None else plant
         cdata = dict(data.get('controller') or {})
         cdata.update(controller_overrides or {})
         if variant is not None:
@@ -123,20 +132,22 @@ def run_closed_loop(scenario='auvms.yaml', variant: str | None = None, duration:
     if duration is None:
         d = tp.circle_duration()
         duration = d if math.isfinite(d) else 60.0
-    plant = Plant(pp)
+    plant = Plant(plant_pp)
     meas = plant.reset(seed=seed)
     ctrl = TaskSpaceController(cp, pp)
     ctrl.reset(meas.q, seed)
     sub = max(1, round(1.0 / (cp.rate * plant.dt)))  # plant steps per control period
     n = int(math.floor(duration / (sub * plant.dt) + 1e-9)) + 1
-    traj = Trajectory(tp, plant.model.end_effector(plant.state.q))
+    mu0 = plant.model.end_effector(plant.state.q)
+    traj = Trajectory(tp, mu0 if start_offset is None else mu0 + np.asarray(start_offset, float))
     times = np.arange(n) * sub * plant.dt
     mu_d, mud_d, mudd_d = traj.sample_many(times)
-    est = cp.has_estimator
-    truth = ModelTerms(plant.model, pp.simulation.backend)
+    est = cp.has_estimator and disturbance_reference
+    truth = ModelTerms(plant.model, plant_pp.simulation.backend)
     S = {k: np.zeros((n, w)) for k, w in (('mu', 2), ('error', 2), ('error_measured', 2), ('thrusters', 4),
                                           ('joint_torques', 2), ('tau_dis_hat', 2), ('tau_dis', 2), ('q', 5))}
     S['control_norm'] = np.zeros(n)
+    S['saturated'] = np.zeros(n, bool)
     wall = time.perf_counter()
     for k in range(n):
         out = ctrl.update(meas.t, meas.q, meas.qd, mu_d[k], mud_d[k], mudd_d[k])
@@ -146,9 +157,12 @@ def run_closed_loop(scenario='auvms.yaml', variant: str | None = None, duration:
             out.tau_dis_hat
         S['control_norm'][k] = control_norm(out.applied_wrench, out.joint_torques)[0]
         S['q'][k] = plant.state.q
+        S['saturated'][k] = out.saturated
         if est:
             S['tau_dis'][k] = lumped_disturbance(ctrl, plant, truth, out.thrusters, out.joint_torques)
         if k + 1 < n:
+            if events is not None:
+                events(plant, plant.t)
             meas, _ = plant.advance(out.thrusters, out.joint_torques, sub)
     wall = time.perf_counter() - wall
     metrics = tracking_metrics(times, S['error'], S['control_norm'], S['tau_dis_hat'] if est else None,
@@ -172,8 +186,9 @@ def add_arguments(parser) -> None:
     parser.add_argument('--seed', type=int, default=None, help='noise and initial-estimate seed '
                                                                '(default simulation.seed)')
     parser.add_argument('--json', metavar='FILE', default=None, help='write {variant: metrics} to FILE')
-    parser.add_argument('--variants', nargs='+', default=list(VARIANTS), metavar='V',
-                        help=f'variants to run (default all: {" ".join(VARIANTS)})')
+    parser.add_argument('--variants', nargs='+', default=list(PAPER_VARIANTS), metavar='V',
+                        help=f'variants to run (default SPEC §3\'s four: {" ".join(PAPER_VARIANTS)}; '
+                             f'also {" ".join(v for v in VARIANTS if v not in PAPER_VARIANTS)})')
     parser.add_argument('--nullspace', action='store_true',
                         help='ablation: give every variant the null-space term (reported as VARIANT+nullspace)')
 
@@ -230,7 +245,7 @@ def run(args) -> int:
     results = {}
     overrides = {'nullspace': True} if getattr(args, 'nullspace', False) else None
     for v in args.variants:
-        name = v + '+nullspace' if overrides and v != 'paper_nullspace' else v
+        name = v + '+nullspace' if overrides and v not in NULLSPACE_VARIANTS else v
         print(f'auvms evaluate: {name} ...', file=sys.stderr, flush=True)
         r = run_closed_loop(data, v, args.duration, args.seed, overrides)
         results[name] = m = r['metrics']

@@ -23,8 +23,10 @@ njit = fastdyn.njit
 NQ = 5
 
 # Gain stack (``gains[k]``, 2x2 each).
-G_TWO_GAMMA, G_GAMMA2, G_KC, G_KP, G_KI, G_KD, G_KO = range(7)
-NGAINS = 7
+G_TWO_GAMMA, G_GAMMA2, G_KC, G_KP, G_KI, G_KD, G_KO, G_LAMBDA, G_KS = range(9)
+NGAINS = 9
+# Law kinds (controller.KIND_*): the paper's model-based law, task-space PID, sliding mode.
+KIND_MODEL, KIND_PID, KIND_SMC = range(3)
 # Null-space stack (``ns[k]``, 5 each).
 N_K0, N_D0, N_I0 = range(3)
 # Estimator forms (estimator.FORMS order).
@@ -97,7 +99,7 @@ def allocate(wrench, B, pinvs, lim, f):
 @njit
 def law(q, qd, mu_d, mud_d, mudd_d, dt,
         heading, integral, ns_integral, last_saturated, eta, eta_set, eta_dot, initial,
-        P, gains, ns, posture, variant_pid, has_est, uses_ns, form,
+        P, gains, ns, posture, kind, has_est, uses_ns, form, smc_eta, smc_phi,
         integral_limit, ns_integral_limit, estimate_limit, max_force, max_torque, B, pinvs,
         f, tj, wrench, applied, tau_ct, tau_ct_applied, tau_hat, e, mu, new_integral, new_ns_integral,
         new_eta, new_eta_dot):
@@ -155,12 +157,24 @@ def law(q, qd, mu_d, mud_d, mudd_d, dt,
     b0, b1 = _mv2(gains[G_GAMMA2], new_integral[0], new_integral[1])
     chi0 = ed0 + a0 + b0
     chi1 = ed1 + a1 + b1
-    if variant_pid:
+    if kind == KIND_PID:
         a0, a1 = _mv2(gains[G_KP], e[0], e[1])
         b0, b1 = _mv2(gains[G_KI], new_integral[0], new_integral[1])
         c0, c1 = _mv2(gains[G_KD], ed0, ed1)
         tau_ct[0] = a0 + b0 + c0
         tau_ct[1] = a1 + b1 + c1
+    elif kind == KIND_SMC:
+        # s = e_dot + Lambda e; tau_ct = M_mu (mu_ddot_d + Lambda e_dot + K s + eta sat(s / phi)) + N_mu
+        a0, a1 = _mv2(gains[G_LAMBDA], e[0], e[1])
+        s0 = ed0 + a0
+        s1 = ed1 + a1
+        a0, a1 = _mv2(gains[G_LAMBDA], ed0, ed1)
+        k0, k1 = _mv2(gains[G_KS], s0, s1)
+        v0 = mudd_d[0] + a0 + k0 + smc_eta * min(max(s0 / smc_phi, -1.0), 1.0)
+        v1 = mudd_d[1] + a1 + k1 + smc_eta * min(max(s1 / smc_phi, -1.0), 1.0)
+        m0, m1 = _mv2(M_mu, v0, v1)
+        tau_ct[0] = m0 + N_mu[0]
+        tau_ct[1] = m1 + N_mu[1]
     else:
         a0, a1 = _mv2(gains[G_TWO_GAMMA], ed0, ed1)
         b0, b1 = _mv2(gains[G_GAMMA2], e[0], e[1])

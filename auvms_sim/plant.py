@@ -123,6 +123,42 @@ class Plant:
                 self._step(f_cmd, j_cmd)
         return self.measurement, self.state
 
+    def set_conditions(self, disturbance=None, current=None, thruster_efficiency=None, payload=None) -> None:
+        """Change the water and the vehicle in the middle of a run (the benchmark's scenarios); the state is
+        kept and only what is given changes. Never called by default, so a run without it is unchanged.
+
+        disturbance: the generalized disturbance (5, as ``environment.disturbance``: body frame on the hull);
+        current: (2, world, m/s); thruster_efficiency: (4,) factor on the force each thruster actually exerts
+        (0.5: a thruster degraded to half force; its lag and saturation act on its command as before; the
+        state's ``thrust`` stays the motor's output, the force on the hull is efficiency x that);
+        payload: kg, a point mass held at the end effector (0 removes it). The compiled kernel keeps each
+        link's centre of mass mid-link, so the payload is represented on link 2 by its dynamic equivalent
+        about joint 2: mass 2 m_p at mid-link with centroidal inertia + m_p L2^2 / 2 (first and second moments
+        about joint 2 exact; the translational mass over by m_p, ~1 % of the vehicle's). Fast backend only.
+        """
+        if disturbance is not None:
+            d = np.array(disturbance, float).reshape(5)
+            self.model.disturbance[:] = d
+            if self.backend == 'fast':
+                self._P[fastdyn.P_D0:fastdyn.P_D4 + 1] = d
+        if current is not None:
+            c = np.array(current, float).reshape(2)
+            self.model.current[:] = c
+            if self.backend == 'fast':
+                self._P[fastdyn.P_VCX], self._P[fastdyn.P_VCY] = c
+        if thruster_efficiency is not None:
+            if not hasattr(self, '_B_nominal'):
+                self._B_nominal = self.B.copy()
+            self.B = self._B_nominal * np.array(thruster_efficiency, float).reshape(1, -1)
+        if payload is not None:
+            if self.backend != 'fast':
+                raise NotImplementedError('a payload needs the fast backend')
+            if not hasattr(self, '_P_nominal'):
+                self._P_nominal = self._P.copy()
+            P0, mp, L2 = self._P_nominal, float(payload), self._P_nominal[fastdyn.P_L2]
+            self._P[fastdyn.P_M2] = P0[fastdyn.P_M2] + 2.0 * mp
+            self._P[fastdyn.P_I2] = P0[fastdyn.P_I2] + 0.5 * mp * L2 * L2
+
     def truth(self) -> Measurement:
         """The true state in the measurement's format (no lag, no noise): for ground-truth topics and tests."""
         s = self.state

@@ -72,7 +72,7 @@
       start_from_state: true    # start at the first pose on end_effector/pose
       start_time: -1.0          # sim time of t = 0, s; < 0: the first /clock or state message
     controller:                 # the task-space law (auvms_control/controller.py; the controller node)
-      variant: paper_nullspace  # pid | paper_no_estimator | paper | paper_nullspace
+      variant: paper_nullspace  # pid | paper_no_estimator | paper | paper_nullspace | pid_nullspace | smc
       rate: 200.0               # Hz
       model_scale: 0.8          # the controller's model: 80 % of every inertial and hydrodynamic parameter
       gamma: [2.0, 2.0]         # Gamma, 1/s; 2x2 gains: [a, b] = diag, or [a, b, c, d] row-major (SPD)
@@ -81,6 +81,10 @@
       pid_kp: [400.0, 400.0]    # pid variant: N/m
       pid_ki: [400.0, 400.0]    # N/(m s)
       pid_kd: [100.0, 100.0]    # N s/m
+      smc_lambda: [2.0, 2.0]    # smc variant: Lambda of s = e_dot + Lambda e, 1/s
+      smc_k: [3.0, 3.0]         # K on s, 1/s
+      smc_eta: 0.5              # switching gain, m/s^2 (times M_mu)
+      smc_phi: 0.02             # boundary layer of s, m/s
       integral_limit: 0.05      # m s, anti-windup clamp of int(mu_tilde)
       estimator: corrected      # corrected (SPEC 3) | printed | no_mdot (the latter two only to show why)
       estimate_limit: 500.0     # N, clamp of |tau_dis_hat|

@@ -1,0 +1,167 @@
+"""auvms benchmark (issue 14): the JSON, determinism per seed and across --jobs, the scenario hooks of the plant,
+and the new variants' compiled law against the reference. Offline and short (tiny durations, 2 seeds)."""
+import json
+import math
+
+import numpy as np
+import pytest
+
+from auvms_control import benchmark as bm
+from auvms_control import cli
+from auvms_control.controller import ControllerParams, TaskSpaceController
+from auvms_control.trajectory import Trajectory, trajectory_params
+from auvms_sim import fastdyn
+from auvms_sim.params import from_dict, load_yaml, plant_params
+from auvms_sim.plant import Plant
+
+TINY = 0.5  # s per run
+
+
+def _task(scenario, variant, seed, duration=TINY, gains=None):
+    return (scenario, bm.load_scenario(scenario), variant, seed, duration, gains)
+
+
+def test_cli_json_schema_table_and_plots(tmp_path, capsys):
+    out, js = tmp_path / 'out', tmp_path / 'b.json'
+    rc = cli.main(['benchmark', '--scenarios', 'paper', 'payload', '--variants', 'pid_nullspace', 'smc',
+                   '--seeds', '2', '--duration', str(TINY), '--jobs', '1', '--json', str(js), '--out', str(out)])
+    assert rc == 0
+    printed = capsys.readouterr().out
+    assert '| scenario | variant |' in printed and '`smc`' in printed and 'Gains (' in printed
+    doc = json.loads(js.read_text())
+    assert doc['seeds'] == [1, 2] and doc['scenarios'] == ['paper', 'payload']
+    assert len(doc['results']) == 2 * 2 * 2
+    for row in doc['results']:
+        for key in ('scenario', 'variant', 'seed', 'rms_error_m', 'max_error_m', 'convergence_time_s',
+                    'rms_thrust_n', 'rms_torque_nm', 'saturation_time_s', 'failed'):
+            assert key in row, key
+        assert row['rms_thrust_n'] > 0 and row['saturation_time_s'] >= 0 and not row['failed']
+    for s in ('paper', 'payload'):
+        for v in ('pid_nullspace', 'smc'):
+            e = doc['summary'][s][v]
+            assert e['n'] == 2 and e['failed'] == 0
+            assert set(e['rms_error_m']) == {'median', 'p95'}
+    assert set(doc['gains']) == {'pid_nullspace', 'smc'}
+    for f in ('benchmark.md', 'results.json', 'rms_boxplots.png', 'median_error_traces.png'):
+        assert (out / f).stat().st_size > 0, f
+
+
+def test_same_seed_same_row_other_seed_other_row():
+    a = bm.run_one(_task('waves', 'paper_nullspace', 3))
+    b = bm.run_one(_task('waves', 'paper_nullspace', 3))
+    c = bm.run_one(_task('waves', 'paper_nullspace', 4))
+    assert a == b
+    assert a[0]['max_error_m'] != c[0]['max_error_m']
+    assert a[0]['draws'] != c[0]['draws']
+
+
+def test_jobs_two_gives_the_rows_of_jobs_one():
+    kw = dict(scenarios=('paper', 'spread'), variants=('pid', 'paper'), seeds=2, duration=TINY, progress=None)
+    one = bm.run_benchmark(jobs=1, **kw)
+    two = bm.run_benchmark(jobs=2, **kw)
+    assert two['jobs'] == 2
+    assert one['results'] == two['results'] and one['traces'] == two['traces']
+    assert one['summary'] == two['summary']
+
+
+def test_payload_changes_the_plant_at_20_s():
+    data = bm.load_scenario('payload')
+    kw, draws = bm.scenario_hooks(data, 5)
+    mp = draws['payload_kg']
+    assert 1.0 <= mp <= 2.0
+    plant = Plant(plant_params(data))
+    m2, i2 = plant._P[fastdyn.P_M2], plant._P[fastdyn.P_I2]
+    kw['events'](plant, 19.995)
+    assert plant._P[fastdyn.P_M2] == m2
+    kw['events'](plant, 20.0)
+    L2 = plant._P[fastdyn.P_L2]
+    assert plant._P[fastdyn.P_M2] == pytest.approx(m2 + 2 * mp)                 # first moment about joint 2
+    assert plant._P[fastdyn.P_I2] == pytest.approx(i2 + 0.5 * mp * L2 ** 2)     # second moment about joint 2
+    # The arm feels it: the same joint torque from rest turns joint 2 slower with the payload.
+    free = Plant(plant_params(data))
+    for p in (plant, free):
+        p.reset()
+        p.advance(np.zeros(4), [0.0, 2.0], 20)
+    assert abs(plant.state.qd[4]) < 0.8 * abs(free.state.qd[4])
+
+
+def test_degraded_thruster_gives_half_force():
+    data = bm.load_scenario('thruster_fault')
+    kw, _ = bm.scenario_hooks(data, 1)
+    pp = plant_params(data)
+    cmd = np.array([0.0, 0.0, 30.0, 0.0])     # T3 alone
+    dv = {}
+    for name, t in (('before', 29.995), ('after', 30.0)):
+        plant, rest = Plant(pp), Plant(pp)
+        kw['events'](plant, t)
+        kw['events'](rest, t)
+        for p in (plant, rest):
+            p.state.thrust[:] = cmd  # the actuator at its command already (no lag in this check)
+            p.thrusters.value[:] = cmd
+        plant.advance(cmd, np.zeros(2), 1)
+        rest.thrusters.value[:] = 0.0
+        rest.state.thrust[:] = 0.0
+        rest.advance(np.zeros(4), np.zeros(2), 1)
+        dv[name] = plant.state.qd - rest.state.qd   # what T3's force did in one step
+    assert np.allclose(dv['after'], 0.5 * dv['before'], rtol=2e-3, atol=1e-9)
+    assert np.abs(dv['before']).max() > 1e-4
+
+
+def test_waves_and_current_vary_and_default_plant_is_untouched():
+    data = bm.load_scenario('waves')
+    kw, _ = bm.scenario_hooks(data, 2)
+    plant = Plant(plant_params(data))
+    d0 = plant.model.disturbance.copy()
+    seen = []
+    for t in (0.0, 3.0, 7.0, 60.0):
+        kw['events'](plant, t)
+        seen.append((plant._P[fastdyn.P_D0:fastdyn.P_D0 + 3].copy(), plant.model.current.copy()))
+    assert not np.allclose(seen[0][0], seen[1][0]) and not np.allclose(seen[1][0], seen[2][0])
+    assert np.allclose(plant.model.disturbance[3:], d0[3:])                      # joints: the constant one
+    c0 = np.array(data['model']['environment']['current'])
+    speeds = [np.hypot(*c) for _, c in seen]
+    assert np.allclose(speeds, np.hypot(*c0))                                    # turning, same speed
+    ang = math.atan2(seen[3][1][1], seen[3][1][0]) - math.atan2(c0[1], c0[0])
+    assert math.isclose((ang + math.pi) % (2 * math.pi) - math.pi, math.pi, abs_tol=1e-9)  # half a turn in 60 s
+    # The paper scenario has no hooks: run_closed_loop gets nothing extra.
+    assert bm.scenario_hooks(bm.load_scenario('paper'), 1) == ({}, {})
+
+
+def test_spread_draws_within_30_percent_and_keeps_the_controller_model():
+    data = bm.load_scenario('spread')
+    pp = plant_params(data)
+    a, _ = bm.scenario_hooks(data, 1)
+    b, _ = bm.scenario_hooks(data, 2)
+    va, vb, v0 = a['plant'].model.vehicle, b['plant'].model.vehicle, pp.model.vehicle
+    assert va.mass != vb.mass
+    for x, x0 in [(va.mass, v0.mass), *zip(va.added_mass, v0.added_mass), *zip(va.quadratic_damping,
+                                                                              v0.quadratic_damping)]:
+        assert 0.7 * x0 <= x <= 1.3 * x0
+    assert pp.model.vehicle.mass == 125.0  # the scenario's (the controller's) plant is not touched
+
+
+@pytest.mark.parametrize('overrides', [{'variant': 'smc'}, {'variant': 'smc', 'smc_phi': 0.001},
+                                       {'variant': 'pid_nullspace'}])
+def test_new_variants_compiled_law_matches_reference(overrides):
+    pp = plant_params()
+    data = load_yaml(None)
+    cp = from_dict(ControllerParams, {**data['controller'], **overrides}, 'controller.')
+    fast, ref = TaskSpaceController(cp, pp, backend='fast'), TaskSpaceController(cp, pp, backend='reference')
+    plant = Plant(pp)
+    m = plant.reset()
+    fast.reset(m.q, 1)
+    ref.reset(m.q, 1)
+    traj = Trajectory(trajectory_params(data), plant.model.end_effector(plant.state.q))
+    worst = 0.0
+    for k in range(120):
+        mu_d, mud_d, mudd_d = traj.sample(m.t)
+        if k >= 40:
+            mu_d = mu_d + [0.3, -0.2]
+        a = fast.update(m.t, m.q, m.qd, mu_d, mud_d, mudd_d)
+        b = ref.update(m.t, m.q, m.qd, mu_d, mud_d, mudd_d)
+        assert (a.saturated, a.held) == (b.saturated, b.held), k
+        for name in ('thrusters', 'joint_torques', 'tau_ct', 'body_wrench'):
+            x, y = getattr(a, name), getattr(b, name)
+            worst = max(worst, np.abs(x - y).max() / max(1.0, np.abs(y).max()))
+        m, _ = plant.advance(b.thrusters, b.joint_torques, 5)
+    assert worst < 1e-8
