@@ -306,7 +306,8 @@ def forward_dynamics(model: RobotModel, data: RobotData, q, v, tau) -> np.ndarra
 # --- energies and momenta (for the invariants) -----------------------------------------------------------------
 
 def kinetic_energy(model: RobotModel, data: RobotData, q, v) -> float:
-    return float(pin.computeKineticEnergy(model.pin, data.pin, q, v))
+    """T_RB = 1/2 v^T M_RB v, the joints' armature (reflected rotor inertia) included."""
+    return float(0.5 * v @ rigid_mass_matrix(model, data, q) @ v)
 
 
 def fluid_kinetic_energy(model: RobotModel, data: RobotData, q, v) -> float:
