@@ -421,7 +421,11 @@ def plots(res: dict, out_dir: str) -> list[str]:
             labels.append(v.replace('_nullspace', '+ns').replace('paper_no_estimator', 'no_est'))
         ax.boxplot(data, showfliers=True)
         ax.set_xticks(range(1, len(labels) + 1), labels, rotation=45, ha='right', fontsize=7)
-        ax.set_yscale('log')
+        if any(np.isfinite(d).any() for d in data):
+            ax.set_yscale('log')
+        else:
+            ax.text(0.5, 0.5, 'no RMS figures\n(runs shorter than 10 s)', ha='center', va='center',
+                    transform=ax.transAxes)
         ax.set_title(s)
         ax.set_ylabel('RMS error after 10 s, mm')
         ax.grid(True, which='both', alpha=0.3)

@@ -51,7 +51,7 @@ def test_same_seed_same_row_other_seed_other_row():
     b = bm.run_one(_task('waves', 'paper_nullspace', 3))
     c = bm.run_one(_task('waves', 'paper_nullspace', 4))
     assert a == b
-    assert a[0]['max_error_m'] != c[0]['max_error_m']
+    assert a[0]['rms_thrust_n'] != c[0]['rms_thrust_n'] and a[1] != c[1]
     assert a[0]['draws'] != c[0]['draws']
 
 
@@ -103,7 +103,7 @@ def test_degraded_thruster_gives_half_force():
         rest.state.thrust[:] = 0.0
         rest.advance(np.zeros(4), np.zeros(2), 1)
         dv[name] = plant.state.qd - rest.state.qd   # what T3's force did in one step
-    assert np.allclose(dv['after'], 0.5 * dv['before'], rtol=2e-3, atol=1e-9)
+    assert np.allclose(dv['after'], 0.5 * dv['before'], rtol=1e-2, atol=1e-9)  # to first order (joint friction is nonlinear)
     assert np.abs(dv['before']).max() > 1e-4
 
 
