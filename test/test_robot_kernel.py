@@ -95,8 +95,8 @@ def test_plant_steps_match_reference(name, T):
             q, v, w = D.rk4_step(m, d, q, v, h, list(zip(pt, pj)), with_power=True)
             thr, tj = pt[2], pj[2]
             work += w
-    assert np.abs(pin.difference(m.pin, q, plant.q)).max() < 1e-10   # 1e-15 m / rad
-    assert np.abs(plant.v - v).max() < 1e-9                         # 1e-14
+    assert np.abs(pin.difference(m.pin, q, plant.q)).max() < 1e-10   # planar 1.1e-16, BlueROV2 4.8e-15
+    assert np.abs(plant.v - v).max() < 1e-9                         # planar 1.7e-16, BlueROV2 3.6e-15
     assert np.abs(plant.thrust - thr).max() < 1e-12
     assert np.abs(plant.joint_torque - tj).max() < 1e-12
     assert plant.work == pytest.approx(work, rel=1e-9, abs=1e-12)
