@@ -68,7 +68,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from auvms_sim import cdr
 from auvms_sim import conversions as cv
-from auvms_sim.nodeutil import (TypedParameters, defaults_of, field_docs, run_node, start_only_reason,
+from auvms_sim.nodeutil import (ReaderGate, TypedParameters, defaults_of, field_docs, run_node, start_only_reason,
                                 usage_text)
 from auvms_sim.params import PLANT_SECTIONS, ParamError, PlantParams, _b, _f, _i, _s, from_dict
 
@@ -110,6 +110,9 @@ class ControllerNodeParams:
     observers_period: float = _f(0.0, 'nonneg', 'sim s between controller/* messages (body_wrench, '
                                                 'tracking_error, disturbance_estimate); 0 = with every answer')
     qos_depth: int = _i(500, 'pos', 'keep-last depth of the state and command topics')
+    wait_for_subscribers: int = _i(0, 'nonneg', 'answer nothing until every output topic has this many matched '
+                                                'readers (the launcher: the observers started first, so that a '
+                                                'recorder gets the first command); 0 = at once')
 
 
 @dataclass
@@ -312,6 +315,9 @@ class ControllerNode(Node):
         self.pub_error = pub(Vector3Stamped, 'controller/tracking_error', qos)
         self.pub_dist = pub(Vector3Stamped, 'controller/disturbance_estimate', qos)
         self.pub_diag = pub(DiagnosticArray, '/diagnostics', qos)
+        self.gate = ReaderGate(self, [p for p, _ in self.outputs.items] + [self.pub_wrench, self.pub_error,
+                                                                          self.pub_dist],
+                               self.cfg.node.wait_for_subscribers)
         # The newest state only: a controller that falls behind a free-running simulator answers the present,
         # not a queue of past states (lockstep has one state in flight, so nothing is lost there).
         latest = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
@@ -335,7 +341,7 @@ class ControllerNode(Node):
                          'refused_joint_states': 0, 'stale_states': 0, 'future_states': 0, 'trajectories': 0,
                          'refused_trajectories': 0,
                          'waiting_for_trajectory': 0, 'zero_outputs': 0, 'state_timeouts': 0, 'resets': 0,
-                         'parameter_changes_refused': 0, 'estimated_velocities': 0}
+                         'parameter_changes_refused': 0, 'estimated_velocities': 0, 'waiting_for_readers': 0}
         if self.latest_mode:
             self.counters.update({'state_too_old': 0, 'held_outputs': 0, 'stale_periods': 0})
         self.odom = None    # (stamp ns, pose, nu)
@@ -490,8 +496,8 @@ class ControllerNode(Node):
     # --- sync latest: the timer -------------------------------------------------------------------------------
     def _on_tick(self):
         now = self.get_clock().now().nanoseconds
-        if now <= 0:
-            return  # a sim-time clock that has not started
+        if now <= 0 or not self.gate.check():
+            return  # a sim-time clock that has not started, or observers still to be matched
         node = self.cfg.node
         problems = []
         for what, state in (('odom', self.odom), ('joint_states', self.arm)):
@@ -533,6 +539,9 @@ class ControllerNode(Node):
 
     # --- the answer -------------------------------------------------------------------------------------------
     def _answer(self, stamp, pose, nu, pos, vel):
+        if not self.gate.check():  # (the simulator re-sends the state until answered)
+            self.counters['waiting_for_readers'] += 1
+            return
         if stamp == self.last_stamp and self.last_answer is not None:
             self.counters['repeated_answers'] += 1
             for pub, msg in self.last_answer:

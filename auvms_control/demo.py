@@ -462,7 +462,7 @@ def run(args) -> int:
         # and the controller (it answers nothing before it has a trajectory); once the recorder and this monitor
         # have matched the publisher of every topic of theirs, the trajectory node, which starts the loop.
         try:
-            launcher.start_recorded(tick=lambda: monitor.spin(0.01),
+            launcher.start_recorded(tick=lambda: monitor.spin(0.01), observers=1,
                                     also=lambda: {f'{t} (monitor)' for t in monitor.unmatched(('simulator',
                                                                                                'controller'))})
         except launch.LaunchError as exc:

@@ -256,7 +256,7 @@ class Launcher:
         return self
 
     def start_recorded(self, timeout: float = RECORDER_MATCH_TIMEOUT, warn_after: float = RECORDER_MATCH_WARN,
-                       tick=None, also=None):
+                       tick=None, also=None, observers: int = 0):
         """Start every node so that the bag holds the run from its first message: the recorder and every node but
         the trajectory node first; once the recorder has matched the publisher of each of those nodes' topics (its
         'matched TOPIC' lines), the trajectory node, whose first message starts a lockstep loop (its own topic is
@@ -264,9 +264,14 @@ class Launcher:
 
         After ``warn_after`` s the topics still unmatched are named on stderr; after ``timeout`` s (both x
         time_scale()) LaunchError names them, and nothing is left running. tick(): called while waiting; also():
-        more that must be matched first (another observer's missing topics, as a set of names)."""
+        more that must be matched first (another observer's missing topics, as a set of names); observers: how many
+        such readers of every topic exist besides the recorder (the simulator and controller wait for them)."""
         if 'recorder' not in self.nodes:
             return self.start()
+        # Counted on the writers' side: the simulator publishes no state and the controller no command before the
+        # recorder (and ``observers`` more readers started before them, such as the demo's monitor) are matched.
+        for name in ('simulator', 'controller'):
+            self.overrides.setdefault(name, {}).setdefault('wait_for_subscribers', 1 + int(observers))
         first = [n for n in self.nodes if n != LOOP_STARTER]
         self.start(first)
         listed = set(self.overrides['recorder'].get('topics', []))

@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import os
+import time
 import re
 import sys
 from typing import Callable, Iterable
@@ -166,6 +167,37 @@ def start_only_reason(name: str, built: str, node: str) -> str | None:
     if name == 'qos_depth':
         return 'cannot change at runtime: the topics are created with it at start'
     return None
+
+
+class ReaderGate:
+    """Holds a node's first output until every one of its publishers has ``wanted`` matched subscriptions, counted
+    on the writer's side (``get_subscription_count``).
+
+    Why the writer's side: a reliable volatile writer delivers every sample published after it matched a reader
+    (while its history holds it), whenever the reader's side of the match completes; what it publishes before that
+    is lost for that reader. The launcher sets ``wanted`` to the observers started before the loop (the recorder, a
+    monitor), so that the bag holds the first sample of every topic. 0: no wait."""
+
+    def __init__(self, node, publishers, wanted: int):
+        self.node, self.publishers, self.wanted = node, list(publishers), int(wanted)
+        self.open = self.wanted <= 0
+        self.since = time.monotonic()
+        self._said = False
+
+    def check(self) -> bool:
+        if self.open:
+            return True
+        counts = [p.get_subscription_count() for p in self.publishers]
+        if all(c >= self.wanted for c in counts):
+            self.open = True
+            self.node.get_logger().info(f'every publisher has {self.wanted} matched reader(s) '
+                                        f'(after {time.monotonic() - self.since:.2f} s): output starts')
+        elif not self._said and time.monotonic() - self.since > 5.0:
+            self._said = True
+            short = [p.topic_name for p, c in zip(self.publishers, counts) if c < self.wanted]
+            self.node.get_logger().warning(f'waiting for {self.wanted} reader(s) of {", ".join(short)} '
+                                           '(wait_for_subscribers)')
+        return self.open
 
 
 def make_executor(context=None):

@@ -52,7 +52,7 @@ from visualization_msgs.msg import MarkerArray
 from . import cdr
 from . import conversions as cv
 from .latency import LatencyMeter
-from .nodeutil import TypedParameters, defaults_of, field_docs, run_node, start_only_reason, usage_text
+from .nodeutil import ReaderGate, TypedParameters, defaults_of, field_docs, run_node, start_only_reason, usage_text
 from .params import PLANT_SECTIONS, ParamError, PlantParams, _f, _i, _s, from_dict
 from .plant import Plant
 
@@ -84,6 +84,9 @@ class SimulatorNodeParams:
     diagnostics_period: float = _f(1.0, 'pos', 'wall s between /diagnostics messages')
     # 500 = 2.5 s at 200 Hz: a recorder starved of CPU for a moment (another node starting on a 2-core machine)
     # must not lose states; a reliable keep-last writer overwrites what a slow reader has not yet taken.
+    wait_for_subscribers: int = _i(0, 'nonneg', 'publish nothing until every publisher has this many matched '
+                                                'readers (the launcher: the observers started first, so that a '
+                                                'recorder gets the first state); 0 = at once')
     qos_depth: int = _i(500, 'pos', 'keep-last depth of the publishers and subscriptions (observers that fall '
                                     'behind by more than this lose messages)')
 
@@ -250,7 +253,19 @@ class SimulatorNode(Node):
             f'{cfg.node.mode}: control period {self.period * 1e3:g} ms = {cfg.substeps} x {self.plant.dt * 1e3:g} ms'
             + (f', {cfg.node.duration:g} s' if cfg.node.duration > 0 else '')
             + (f', real-time factor {cfg.node.real_time_factor:g}' if cfg.node.mode == 'free_run' else ''))
-        self._publish_state()
+        self.gate = ReaderGate(self, [self.pub_clock, self.pub_js, self.pub_odom, self.pub_ee, self.pub_gt_odom,
+                                      self.pub_gt_js, self.pub_gt_ee, self.pub_gt_thr, self.pub_markers],
+                               cfg.node.wait_for_subscribers)
+        if self.gate.open:
+            self._publish_state()
+        else:  # the first state (and the timers' work) once the readers are matched
+            self._gate_timer = self.create_timer(0.02, self._check_gate)
+
+    def _check_gate(self):
+        if self.gate.check():
+            self.destroy_timer(self._gate_timer)
+            self.last_publish_wall = time.monotonic()
+            self._publish_state()
 
     # --- parameters -----------------------------------------------------------------------------------------
     def _on_params_changed(self, cfg, names):
@@ -402,7 +417,7 @@ class SimulatorNode(Node):
         self._advance(thr[1], jt[1])
 
     def _free_run_tick(self):
-        if self.finished:
+        if self.finished or not self.gate.open:
             return
         self._publish_observers()  # of the state about to be left (see _publish_state)
         cmds = []
@@ -442,7 +457,7 @@ class SimulatorNode(Node):
             self._publish_diagnostics()  # the run's final figures, whatever the timer's phase
 
     def _watchdog(self):
-        if self.finished:
+        if self.finished or not self.gate.open:
             return
         if time.monotonic() - self.last_publish_wall >= self.cfg.node.lockstep_timeout:
             self.counters['lockstep_waits'] += 1

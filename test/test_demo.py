@@ -120,6 +120,41 @@ def _bag_holds_the_whole_run(out):
                   for tr in d.transforms}
         assert {('world', 'base_link'), ('base_link', 'link1'), ('link1', 'link2'),
                 ('link2', 'end_effector')} <= frames, frames
+        _tf_chain_is_the_end_effector(out / 'demo.mcap')
+
+
+def _tf_chain_is_the_end_effector(bag):
+    """What a viewer (Foxglove reads MCAP with mcap_ros2's decoding) makes of the bag: /tf_static + /tf decoded by
+    mcap_ros2 (not by rclpy), world -> base_link -> link1 -> link2 -> end_effector composed at a stamp where both
+    moving transforms were published, lands on the recorded true end effector of that stamp."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    def matrix(tr):
+        t, q = tr.transform.translation, tr.transform.rotation
+        x, y, z, w = q.x, q.y, q.z, q.w
+        R = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                      [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                      [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = R, (t.x, t.y, t.z)
+        return T
+    static, moving, ee = {}, {}, {}
+    with open(bag, 'rb') as f:
+        for _, ch, _, d in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages(
+                topics=['/tf', '/tf_static', '/auvms/ground_truth/end_effector/pose']):
+            if ch.topic == '/auvms/ground_truth/end_effector/pose':
+                ee[(d.header.stamp.sec, d.header.stamp.nanosec)] = (d.pose.position.x, d.pose.position.y)
+                continue
+            for tr in d.transforms:
+                key = (tr.header.stamp.sec, tr.header.stamp.nanosec)
+                (static if ch.topic == '/tf_static' else moving.setdefault(key, {}))[tr.child_frame_id] = matrix(tr)
+    both = [k for k, v in moving.items() if {'base_link', 'link1', 'link2'} <= set(v) and k in ee]
+    assert len(both) > 100, len(both)
+    for k in both[::len(both) // 20]:
+        m = moving[k]
+        T = m['base_link'] @ m['link1'] @ m['link2'] @ static['end_effector']
+        assert np.allclose(T[:2, 3], ee[k], atol=1e-9), (k, T[:2, 3], ee[k])
 
 
 def _processes_using(path) -> list:

@@ -24,29 +24,16 @@ from auvms_control.cli import UserError
 REPO = Path(__file__).resolve().parent.parent
 NS = '/auvms'
 DURATION = 3.0  # sim s
-SIM_TOPICS = ('odom', 'joint_states', 'end_effector/pose', 'ground_truth/odom', 'ground_truth/joint_states',
-              'ground_truth/end_effector/pose')
-CONTROLLER_TOPICS = ('cmd/thrusters', 'cmd/joint_torques', 'controller/body_wrench', 'controller/tracking_error',
-                     'controller/disturbance_estimate')
 PNG_MAGIC = b'\x89PNG\r\n\x1a\n'
 SETTLE = 1.0  # s: the short run's figures after 1 s (evaluate's 10 s would leave no sample in 3 s)
 
 
 # --- the bag (shared with test_controller_replay.py) ------------------------------------------------------------
 
-def _recording(log_dir, topics):
-    try:
-        text = (Path(log_dir) / 'recorder.err').read_text()
-    except OSError:
-        return False
-    return all(f'recording {NS}/{t} [' in text for t in topics)
-
-
 def make_lockstep_bag(tmp_path_factory, domain_id):
     """(bag path, scenario parameter file of the run): the nodes in lockstep for DURATION s, recorded.
     Made once per session (the second caller gets the same files)."""
     from auvms_control.launch import Launcher
-    from auvms_control.rosenv import wait_for
     root = tmp_path_factory.getbasetemp() / 'lockstep_bag'
     bag, log_dir = root / 'run.mcap', root / 'logs'
     params = log_dir / 'params.yaml'
@@ -61,15 +48,7 @@ def make_lockstep_bag(tmp_path_factory, domain_id):
                                                   'trajectory.publish_rate': 0.25}},
                         log_dir=str(log_dir), domain_id=domain_id)
     with launcher:
-        for names, topics in ((('recorder', 'simulator'), SIM_TOPICS), (('controller',), CONTROLLER_TOPICS)):
-            launcher.start(names)
-            if not wait_for(lambda: _recording(log_dir, topics) or launcher.ended(), 90):
-                pytest.fail(f'the recorder did not subscribe to {topics} within 90 s (logs in {log_dir})')
-            if launcher.ended():
-                pytest.fail(f'{launcher.ended()} ended early (logs in {log_dir})')
-        launcher.start(['trajectory'])  # the loop runs from here; the simulator may finish before this wait ends
-        if not wait_for(lambda: _recording(log_dir, ['trajectory']), 90):
-            pytest.fail(f'the recorder did not subscribe to the trajectory within 90 s (logs in {log_dir})')
+        launcher.start_recorded()  # the recorder matched with every publisher before the loop starts
         result = launcher.supervise(timeout=180)
     assert result.code == 0, result.describe()
     assert bag.exists(), f'no bag written (logs in {log_dir})'
@@ -349,7 +328,8 @@ def test_desired_state_is_the_same_from_any_covering_message():
     """The trajectory node's overlapping windows (its Plan, default horizon and rate): the report's choice of
     message gives the bits every message gives that covers the stamp before its last point (the controller
     holds the latest message, which always reaches a horizon ahead), holds the first point before the first
-    message and gives None past the last one."""
+    message when that starts at rest (the planned start), and gives None past the last one, and before a first
+    message that starts mid-motion (the bag lacks the earlier ones: nothing is filled in that was not recorded)."""
     from auvms_control.report import _Desired
     from auvms_control.trajectory import Plan, Trajectory, from_points, trajectory_params
     tp = trajectory_params()
@@ -373,7 +353,11 @@ def test_desired_state_is_the_same_from_any_covering_message():
                     np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12)
         checked += len(cover) > 1
     assert checked > 500  # most stamps are covered by several messages
+    first = samplers[0]
+    assert not first.vel[0].any() and desired.at(-1.0)[0].tolist() == first.pos[0].tolist()  # held, at rest
     late = samplers[3]
+    assert late.vel[0].any()
     d = _Desired([late])
-    assert d.at(late.t_start - 1.0)[0].tolist() == late.pos[0].tolist()  # before: the first point, at rest
+    assert d.at(late.t_start - 0.01) is None  # before a first recorded message in motion: a gap
+    assert d.at(late.t_start)[0].tolist() == late.pos[0].tolist()
     assert d.at(late.t_end + 0.01) is None

@@ -326,3 +326,20 @@ def test_state_publisher_process(spawn, model):
         probe.close()
     assert proc.stop() == 0
     assert wait_for(lambda: '2 messages ignored' in proc.output()[1], 5.0), proc.output()[1][-2000:]
+
+
+def test_foxglove_layout_names_the_runs_topics():
+    """docs/foxglove_layout.json (the 3-D view from robot_description + /tf, the error plots) names topics of the
+    contract under the launcher's namespace, so it cannot go stale silently."""
+    import json
+    from pathlib import Path
+
+    from auvms_sim.topics import CONTRACT, full_name
+    layout = json.loads((Path(__file__).resolve().parent.parent / 'docs' / 'foxglove_layout.json').read_text())
+    names = {full_name(t.name, '/auvms') for t in CONTRACT}
+    cfg = layout['configById']
+    assert cfg['3D!auvms']['layers']['urdf']['topic'] in names
+    assert cfg['3D!auvms']['followTf'] == 'world'
+    for key in ('Plot!error', 'Plot!estimate'):
+        for p in cfg[key]['paths']:
+            assert p['value'].split('.')[0] in names, p['value']
