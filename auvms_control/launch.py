@@ -227,7 +227,8 @@ class Launcher:
             rec = self.overrides.setdefault('recorder', {})
             if not any(k in rec for k in ('topics', 'types', 'regex')):
                 # The run's whole contract by name and type: the recorder subscribes before any publisher exists.
-                rec.update(contract.recorder_parameters(self.namespace, self.nodes))
+                self.contract = contract.for_interface(self._controller_interface(common))
+                rec.update(contract.recorder_parameters(self.namespace, self.nodes, self.contract))
         self.common = common or {}
         self.remaps = {k: dict(v) for k, v in (remaps or {}).items()}
         if 'state_publisher' in self.nodes:
@@ -240,6 +241,14 @@ class Launcher:
         self.realtime = {}  # node -> True (SCHED_FIFO applied) or the reason it was not
         self.children: dict[str, _Child] = {}
         self.stopped: set = set()
+
+    def _controller_interface(self, common):
+        """The controller's command conventions in this run (scenario, then common, then its own overrides)."""
+        from auvms_sim.conversions import INTERFACE_KEYS, interface_from_dict
+        values = {k: self.parameters[k] for k in INTERFACE_KEYS if k in self.parameters}
+        for over in (common or {}, self.overrides.get('controller', {})):
+            values.update({k: v for k, v in over.items() if k in INTERFACE_KEYS})
+        return interface_from_dict(values)
 
     def argv(self, name: str) -> list:
         over = dict(self.common)
@@ -275,7 +284,8 @@ class Launcher:
         first = [n for n in self.nodes if n != LOOP_STARTER]
         self.start(first)
         listed = set(self.overrides['recorder'].get('topics', []))
-        want = {contract.full_name(t.name, self.namespace) for t in contract.published_by(first)} & listed
+        want = {contract.full_name(t.name, self.namespace)
+                for t in contract.published_by(first, getattr(self, 'contract', contract.CONTRACT))} & listed
         log = os.path.join(self.log_dir, 'recorder.err')
         start, warned = time.monotonic(), False
         while True:

@@ -42,6 +42,24 @@ CONTRACT = (
 BY_NAME = {t.name: t for t in CONTRACT}
 
 
+def for_interface(iface, contract=CONTRACT) -> tuple:
+    """The contract with the command topics of ``iface`` (auvms_sim.conversions.Interface: the command
+    conventions chosen by parameter) instead of the default JointState ones."""
+    from .conversions import JOINT_TOPIC, THRUSTER_TOPIC, WRENCH_TOPIC
+    rows = [t for t in contract if t.name not in (THRUSTER_TOPIC, JOINT_TOPIC)]
+    kind = iface.thruster_command_type
+    if kind == 'float64_per_thruster':
+        rows += [Topic(n, 'std_msgs/msg/Float64', 'controller') for n in iface.per_thruster_topics()]
+    elif kind == 'wrench':
+        rows.append(Topic(WRENCH_TOPIC, 'geometry_msgs/msg/WrenchStamped', 'controller'))
+    else:
+        rows.append(Topic(THRUSTER_TOPIC, 'std_msgs/msg/Float64MultiArray' if kind == 'float64_multi_array'
+                          else 'sensor_msgs/msg/JointState', 'controller'))
+    rows.append(Topic(JOINT_TOPIC, 'std_msgs/msg/Float64MultiArray' if iface.joint_command_type ==
+                      'float64_multi_array' else 'sensor_msgs/msg/JointState', 'controller'))
+    return tuple(rows)
+
+
 def full_name(name: str, namespace: str) -> str:
     """``name`` resolved in ``namespace`` (absolute names stay as they are)."""
     return name if name.startswith('/') else f'{namespace.rstrip("/")}/{name}'

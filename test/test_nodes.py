@@ -616,3 +616,24 @@ def test_launcher_realtime_priority_for_the_loop_only(ros_env, tmp_path):
     assert result.code == 0, result.describe()
     with pytest.raises(ValueError, match='realtime_priority'):
         Launcher(None, NS, ('simulator',), env=ros_env, log_dir=str(tmp_path / 'l2'), realtime_priority=100)
+
+
+def test_launcher_records_the_command_convention_in_use(tmp_path):
+    """The recorder's topic list follows the controller's command convention (the contract's types must be the
+    publishers', or the recorder never matches them and the loop never starts)."""
+    from auvms_sim.topics import CONTRACT, for_interface
+    from auvms_sim.conversions import Interface
+    assert set(for_interface(Interface())) == set(CONTRACT)
+    cases = {'float64_per_thruster': {f'{NS}/cmd/thrusters/thruster_{i}': 'std_msgs/msg/Float64' for i in range(1, 5)},
+             'wrench': {f'{NS}/cmd/wrench': 'geometry_msgs/msg/WrenchStamped'},
+             'float64_multi_array': {f'{NS}/cmd/thrusters': 'std_msgs/msg/Float64MultiArray'}}
+    for kind, want in cases.items():
+        launcher = Launcher(None, NS, ('simulator', 'controller', 'trajectory', 'recorder'),
+                            overrides={'controller': {'thruster_command_type': kind, 'sync': 'latest'}},
+                            log_dir=str(tmp_path / kind))
+        rec = launcher.overrides['recorder']
+        got = dict(zip(rec['topics'], rec['types']))
+        assert all(got.get(k) == v for k, v in want.items()), (kind, got)
+        assert got[f'{NS}/cmd/joint_torques'] == 'sensor_msgs/msg/JointState'
+        if kind != 'float64_multi_array':
+            assert f'{NS}/cmd/thrusters' not in got
