@@ -8,6 +8,8 @@ import importlib
 import os
 import sys
 
+from auvms_sim.errors import UserError  # noqa: F401 - the subcommands' error, re-exported
+
 # subcommand -> (module, one-line help)
 SUBCOMMANDS = {
     'demo': ('auvms_control.demo', 'run the paper scenario as real ROS nodes in lockstep, record, report'),
@@ -20,8 +22,6 @@ SUBCOMMANDS = {
 }
 
 
-class UserError(Exception):
-    """A mistake of the user's (bad file, bad value): printed as one line, exit code 2, no traceback."""
 
 
 def main(argv=None):

@@ -73,7 +73,7 @@ import numpy as np
 
 from auvms_sim.actuators import thruster_matrix
 from auvms_sim.model import NQ, AUVMSModel
-from auvms_sim.params import (ParamError, PlantParams, _b, _f, _s, _v, from_dict, load_yaml, register)
+from auvms_sim.params import (DEFAULT_CONTROL_RATE, ParamError, PlantParams, _b, _f, _s, _v, from_dict, load_yaml, register)
 
 from .allocation import ThrusterAllocation
 from . import fastlaw
@@ -96,7 +96,7 @@ INPUT_SHAPES = [(NQ,), (NQ,), (2,), (2,), (2,)]  # q, q_dot, mu_d, mu_dot_d, mu_
 class ControllerParams:
     """Section ``controller:`` of the scenario file. 2x2 gains: [a, b] = diag(a, b), or [a, b, c, d] row-major."""
     variant: str = _s('paper_nullspace', VARIANTS, 'control law, see the module docstring')
-    rate: float = _f(200.0, 'pos', 'Hz, control rate (the output is held in between)')
+    rate: float = _f(DEFAULT_CONTROL_RATE, 'pos', 'Hz, control rate (the output is held in between)')
     model_scale: float = _f(0.8, 'pos', "controller's model = this x every inertial and hydrodynamic parameter")
     gamma: list = _v([2.0, 2.0], None, None, 'Gamma, 1/s (SPD)')
     kc: list = _v([3.0, 3.0], None, None, 'Kc, 1/s (SPD)')

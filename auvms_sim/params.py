@@ -364,6 +364,9 @@ def load_yaml(path: str | None, _seen=()) -> dict:
     return data
 
 
+# Hz: the control rate's default. It is the controller's parameter (controller.rate); the simulator advances one
+# control period per command, so it reads the same key, and both take this default (the lower layer owns it).
+DEFAULT_CONTROL_RATE = 200.0
 PLANT_SECTIONS = ('model', 'thrusters', 'motors', 'sensors', 'initial', 'simulation')
 
 

@@ -13,7 +13,7 @@ import signal
 import sys
 import time
 
-from auvms_control.cli import UserError
+from auvms_sim.errors import UserError
 
 DEFAULT_CLOCK_RATE = 100.0  # Hz of bag time, when /clock is made from log times
 VOLATILE_DEPTH = 100

@@ -53,12 +53,11 @@ from . import cdr
 from . import conversions as cv
 from .latency import LatencyMeter
 from .nodeutil import ReaderGate, TypedParameters, defaults_of, field_docs, run_node, start_only_reason, usage_text
-from .params import PLANT_SECTIONS, ParamError, PlantParams, _f, _i, _s, from_dict
+from .params import DEFAULT_CONTROL_RATE, PLANT_SECTIONS, ParamError, PlantParams, _f, _i, _s, from_dict
 from .plant import Plant
 
 NODE_NAME = 'simulator'
 MODES = ('lockstep', 'free_run')
-DEFAULT_RATE = 200.0  # Hz; only used when the controller module is unavailable (same as ControllerParams)
 
 
 @dataclass
@@ -92,11 +91,7 @@ class SimulatorNodeParams:
 
 
 def _controller_rate_default() -> float:
-    try:
-        from auvms_control.controller import ControllerParams
-        return float(ControllerParams().rate)
-    except ImportError:
-        return DEFAULT_RATE
+    return DEFAULT_CONTROL_RATE
 
 
 @dataclass
@@ -128,7 +123,7 @@ def build_config(data: dict) -> SimulatorConfig:
 
 @dataclass
 class _Rate:
-    rate: float = _f(DEFAULT_RATE, 'pos', 'Hz')
+    rate: float = _f(DEFAULT_CONTROL_RATE, 'pos', 'Hz')
 
 
 def control_substeps(rate: float, dt: float) -> int:
