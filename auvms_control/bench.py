@@ -1,4 +1,4 @@
-"""`auvms bench`: the speed figures of SPEC §8, measured in one run and printed as a table.
+"""`auvms bench`: the speed figures of the README ("Figures"), measured in one run and printed as a table.
 
     auvms bench [--json FILE] [--only NAME ...] [--duration S] [--lockstep-duration S] [--latency-duration S]
                 [--recorder-seconds S] [--recorder-max-rate N] [--thin-period S] [--ground-truth-period S]

@@ -1,4 +1,4 @@
-"""The task-space controller of Londhe et al. (2015), eq. (10)-(11), made to work (SPEC §3). No rclpy.
+"""The task-space controller of Londhe et al. (2015), eq. (10)-(11), made to work (docs/estimator.md). No rclpy.
 
 Blocks of the paper's Fig. 2, one name each:
 
@@ -16,7 +16,7 @@ Blocks of the paper's Fig. 2, one name each:
   eta_dot = -Ko (tau_ct - N_mu + dM_mu/dt mu_dot + tau_dis_hat) - chi is in that module's docstring).
   dM_mu/dt mu_dot is the directional derivative of M_mu(q) along q_dot (central difference of M_mu at
   q +- h q_dot: exact to O(h^2), and it uses the measured rates, not a noisy difference in time).
-* null space (redundancy, SPEC §3): tau = J^T tau_ct + (I - J^T J_bar^T) tau_0 with
+* null space (redundancy: the three free degrees of freedom): tau = J^T tau_ct + (I - J^T J_bar^T) tau_0 with
       tau_0 = M a_0 + n,   a_0 = q_ddot_ref + K0 (q_ref - q) + D0 (q_dot_ref - q_dot) + I0 int(q_ref - q) dt,
   q_ref = [mu_d - r(heading, posture), heading, posture]: the heading at ``reset``, an arm ``posture`` away from
   the stretched-arm singularity, and the vehicle position r(.) behind mu_d that this posture needs (closed-form
@@ -33,7 +33,7 @@ Blocks of the paper's Fig. 2, one name each:
   +-motors.max_torque. The force actually applied is mapped back, tau_ct_applied = J_bar^T tau_applied, for
   the estimator (J_bar^T J^T = I and J_bar^T kills the null-space part).
 
-Variants (``variant``), the four of SPEC §3:
+Variants (``variant``), the four of the paper's comparison (README, "Figures"):
 * ``pid``: plain task-space PID, tau = J^T (Kp e + Ki int e + Kd e_dot), no model, no estimator.
 * ``paper_no_estimator``: eq. (10) with tau_dis_hat = 0.
 * ``paper``: eq. (10)-(11) with the corrected estimator: the paper's pure law, tau = J^T tau_ct.
@@ -80,7 +80,7 @@ from . import fastlaw
 from .estimator import FORMS, UncertaintyEstimator
 from .task_model import ModelTerms, TaskModel  # noqa: F401 (ModelTerms: re-exported for the tools)
 
-PAPER_VARIANTS = ('pid', 'paper_no_estimator', 'paper', 'paper_nullspace')  # SPEC §3's four (auvms evaluate)
+PAPER_VARIANTS = ('pid', 'paper_no_estimator', 'paper', 'paper_nullspace')  # the paper's four (auvms evaluate)
 VARIANTS = PAPER_VARIANTS + ('pid_nullspace', 'smc')                        # + the benchmark's baselines
 ESTIMATOR_VARIANTS = ('paper', 'paper_nullspace')
 PID_VARIANTS = ('pid', 'pid_nullspace')
@@ -109,7 +109,7 @@ class ControllerParams:
     smc_eta: float = _f(0.5, 'nonneg', 'smc variant: switching gain, m/s^2 (times M_mu)')
     smc_phi: float = _f(0.02, 'pos', 'smc variant: boundary layer of s, m/s (sat(s / phi) for sign(s))')
     integral_limit: float = _f(0.05, 'pos', 'm s, anti-windup clamp of each component of int(mu_tilde)')
-    estimator: str = _s('corrected', FORMS, "eta_dot: corrected (SPEC §3); printed/no_mdot only to show why")
+    estimator: str = _s('corrected', FORMS, "eta_dot: corrected (docs/estimator.md); printed/no_mdot only to show why")
     estimate_limit: float = _f(500.0, 'pos', 'N, |tau_dis_hat| is clamped to this')
     initial_estimate: float = _f(5.0, 'nonneg', 'N, initial tau_dis_hat uniform in +-this (seeded)')
     nullspace: bool = _b(False, 'add the null-space term to pid, paper_no_estimator, paper (ablation)')

@@ -1,4 +1,4 @@
-"""The uncertainty estimator of the paper's Fig. 2, as corrected in SPEC §3.
+"""The uncertainty estimator of the paper's Fig. 2, corrected (docs/estimator.md has the whole story).
 
 Task-space dynamics as the controller sees them (paper eq. 9/20, hats: the controller's model):
 

@@ -187,7 +187,7 @@ def add_arguments(parser) -> None:
                                                                '(default simulation.seed)')
     parser.add_argument('--json', metavar='FILE', default=None, help='write {variant: metrics} to FILE')
     parser.add_argument('--variants', nargs='+', default=list(PAPER_VARIANTS), metavar='V',
-                        help=f'variants to run (default SPEC §3\'s four: {" ".join(PAPER_VARIANTS)}; '
+                        help=f'variants to run (default the paper\'s four: {" ".join(PAPER_VARIANTS)}; '
                              f'also {" ".join(v for v in VARIANTS if v not in PAPER_VARIANTS)})')
     parser.add_argument('--nullspace', action='store_true',
                         help='ablation: give every variant the null-space term (reported as VARIANT+nullspace)')
@@ -211,7 +211,8 @@ def format_table(results: dict) -> str:
 
 
 def target_check(results: dict, default: str = 'paper_nullspace') -> list[str]:
-    """Lines comparing the default variant with the figures of SPEC §8 (only those the results can show)."""
+    """Lines comparing the default variant with the original targets (README, "Figures"; only those the results
+    can show)."""
     m = results.get(default)
     if m is None:
         return []
@@ -232,7 +233,7 @@ def target_check(results: dict, default: str = 'paper_nullspace') -> list[str]:
         if b is not None and rms and b['rms_error_m'] is not None:
             ratio = b['rms_error_m'] / rms
             add(f'rms {base} / {default}', f'{ratio:.1f}x >= {factor:g}x', ratio >= factor)
-    return [f'SPEC 8, {default}: ' + '; '.join(checks)] if checks else []
+    return [f'targets, {default}: ' + '; '.join(checks)] if checks else []
 
 
 def run(args) -> int:

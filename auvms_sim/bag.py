@@ -1,6 +1,6 @@
 """rosbag2-compatible MCAP bags: BagWriter and BagReader (no rclpy).
 
-What a written file holds (SPEC §6, the layout rosbag2's MCAP storage plugin writes in Jazzy):
+What a written file holds (docs/wire_formats.md; the layout rosbag2's MCAP storage plugin writes in Jazzy):
 
 * profile ``ros2``; one Schema per message type, named ``pkg/msg/Type``, encoding ``ros2msg``, whose text is the
   type's ``.msg`` followed by each dependency once, depth first in name order, as ``\\n`` + 80 ``=`` +

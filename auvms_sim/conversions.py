@@ -4,7 +4,7 @@ The nodes only move data between these functions and their publishers/subscripti
 go wrong with a message (NaN, wrong lengths, unknown names, bad stamps) is decided here, where a test (also a
 property-based one) can feed it directly.
 
-Conventions (docs/topics, REP-103/105): frames ``world`` (x forward/east-ish, z up, planar) and ``base_link``;
+Conventions (docs/topics.md, REP-103/105): frames ``world`` (x forward/east-ish, z up, planar) and ``base_link``;
 odometry twist in base_link (u, v, r); times are integer nanoseconds on the wire, so that a command can be
 paired with the state it answers by exact equality of stamps.
 

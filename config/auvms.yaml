@@ -86,7 +86,7 @@
       smc_eta: 0.5              # switching gain, m/s^2 (times M_mu)
       smc_phi: 0.02             # boundary layer of s, m/s
       integral_limit: 0.05      # m s, anti-windup clamp of int(mu_tilde)
-      estimator: corrected      # corrected (SPEC 3) | printed | no_mdot (the latter two only to show why)
+      estimator: corrected      # corrected (docs/estimator.md) | printed | no_mdot (the latter two only to show why)
       estimate_limit: 500.0     # N, clamp of |tau_dis_hat|
       initial_estimate: 5.0     # N, random initial tau_dis_hat in +-this (seeded by simulation.seed)
       nullspace: false          # true: add the null-space term to pid, paper_no_estimator, paper too (ablation)

@@ -277,7 +277,7 @@ def test_mcap_ros2_decoder_reads_every_message(bag, messages):
         assert summary.schemas[ch.schema_id].encoding == 'ros2msg'
 
 
-# --- the file's contents as SPEC §6 lists them --------------------------------------------------------------
+# --- the file's contents as docs/wire_formats.md lists them -------------------------------------------------
 
 def test_schema_texts_parse_as_ros2_message_definitions(bag):
     store = get_typestore(Stores.ROS2_JAZZY)

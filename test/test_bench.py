@@ -1,6 +1,6 @@
 """`auvms bench` runs end to end (real node processes, briefly) and reports every figure with a sane type.
 
-No speed is asserted: the figures depend on the machine (SPEC §8 asks for them in a benchmark, not a test).
+No speed is asserted: the figures depend on the machine (the README reports them from a benchmark run, not a test).
 """
 import json
 import math

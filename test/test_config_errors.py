@@ -1,4 +1,4 @@
-"""Configuration errors (SPEC 9: "a bad config file names the key and the reason") for every entry point, each a
+"""Configuration errors (the rule: "a bad config file names the key and the reason") for every entry point, each a
 real process: `auvms evaluate`, `auvms demo`, the launcher, and the node executables simulator, controller,
 trajectory, recorder and replay.
 

@@ -275,7 +275,7 @@ def test_estimator_converges_to_a_known_constant_task_force():
 
 
 def test_printed_estimator_diverges_where_the_corrected_one_does_not():
-    """SPEC §3: the printed eta_dot = -Ko (tau_ct - N_mu) + chi integrates the disturbance (unstable); the
+    """docs/estimator.md: the printed eta_dot = -Ko (tau_ct - N_mu) + chi integrates the disturbance (unstable); the
     corrected one converges. Paper scenario, 3 s."""
     printed = run_closed_loop('auvms', 'paper_nullspace', 3.0, 1, {'estimator': 'printed'})
     corrected = run_closed_loop('auvms', 'paper_nullspace', 3.0, 1)

@@ -2,7 +2,7 @@
 
 The lockstep ROS loop is the offline loop with a transport in between: the same plant, controller, seed and
 trajectory (started at the true initial end effector at t = 0), one control period per handshake. So the true
-tracking error over ROS must follow the offline one sample by sample (SPEC: within 1 mm RMS; in fact to float
+tracking error over ROS must follow the offline one sample by sample (the aim: within 1 mm RMS; in fact to float
 round-off and the trajectory's interpolation between streamed points, far below a micrometre).
 """
 import json
@@ -227,5 +227,5 @@ def test_demo_free_run(spawn, tmp_path):
     # machine not every state gets an answer, but most do.
     assert m['samples'] > m['expected_samples'] / 4
     assert 'parameters changed: mode' in (out / 'logs' / 'simulator.err').read_text()
-    # It tracks: the true error is below 1 cm to stay within 5 s (SPEC §8), as in lockstep.
+    # It tracks: the true error is below 1 cm to stay within 5 s (the convergence target), as in lockstep.
     assert m['convergence_time_s'] is not None and m['convergence_time_s'] < 5.0

@@ -1,6 +1,6 @@
 """The plant (auvms_sim.plant): energy, momentum, passivity, current, actuators, sensors, determinism, guards.
 
-Unless a test says otherwise, hydrodynamics, friction, current and disturbance are off (SPEC section 2).
+Unless a test says otherwise, hydrodynamics, friction, current and disturbance are off.
 Every test asserts a figure; the figure reached on the reference machine is in the comment next to it.
 """
 import dataclasses

@@ -1,4 +1,4 @@
-"""Faults in real node processes (SPEC 9): commands that stop, a state that stops, a controller killed (SIGKILL)
+"""Faults in real node processes: commands that stop, a state that stops, a controller killed (SIGKILL)
 and restarted mid-run, recorders killed with SIGKILL and stopped with SIGTERM.
 
 Free run is the meaningful mode for the kill: in lockstep the simulator simply waits for the dead controller (the

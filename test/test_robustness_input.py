@@ -1,4 +1,4 @@
-"""Bad input on every subscribed topic of the simulator, the controller and the trajectory node (SPEC 9), injected
+"""Bad input on every subscribed topic of the simulator, the controller and the trajectory node, injected
 into real node processes by a probe node in this process: NaN/Inf, wrong array lengths, unknown, missing or
 repeated names, out-of-range values, malformed stamps and stamps in the past or future.
 
