@@ -70,6 +70,18 @@ def pytest_report_header(config):
             f'{TIME_SCALE_VAR}={os.environ[TIME_SCALE_VAR]}')
 
 
+# Tests that start processes (nodes, the CLI, colcon) through these fixtures are integration tests: marked `ros`
+# here, whatever their module says, so that `pytest -m "not ros"` is the fast unit run (no process, no DDS).
+PROCESS_FIXTURES = {'spawn', 'ros_env', 'ros_domain_id', 'lockstep_bag', 'replayed', 'series', 'outcomes',
+                    'workspace'}
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        if PROCESS_FIXTURES & set(getattr(item, 'fixturenames', ())):
+            item.add_marker(pytest.mark.ros)
+
+
 def pytest_sessionfinish(session, exitstatus):
     if session.testscollected == 0:
         # pytest already exits 5 here; say why in words, so a CI log cannot read as a pass.
