@@ -52,6 +52,7 @@ from visualization_msgs.msg import MarkerArray
 from . import cdr
 from . import conversions as cv
 from .latency import LatencyMeter
+from .lockstep import FUTURE, STALE, LockstepScheduler
 from .nodeutil import ReaderGate, TypedParameters, defaults_of, field_docs, run_node, start_only_reason, usage_text
 from .params import DEFAULT_CONTROL_RATE, PLANT_SECTIONS, ParamError, PlantParams, _f, _i, _s, from_dict
 from .plant import Plant
@@ -224,8 +225,8 @@ class SimulatorNode(Node):
                          'refused_joint_torques': 0, 'stale_commands': 0, 'future_commands': 0,
                          'clamped_commands': 0, 'lockstep_waits': 0,
                          'command_timeouts': 0, 'plant_rejected_commands': 0, 'parameter_changes_refused': 0}
-        # Latest valid command per input: (stamp ns, values, sim time received).
-        self.cmd = {'thrusters': None, 'joint_torques': None}
+        # The stamp rules and the lockstep schedule (auvms_sim.lockstep): the latest valid command per input.
+        self.schedule = LockstepScheduler(('thrusters', 'joint_torques'))
         self.timed_out = {'thrusters': False, 'joint_torques': False}
         self._warned_at = {}
         self.latency = LatencyMeter()  # state published -> both commands of its stamp received (/diagnostics)
@@ -239,7 +240,6 @@ class SimulatorNode(Node):
         self.measurement = self.plant.reset()
         self.sim_origin = self.plant.t  # command ages count from here until the first command
         self.stamp = cv.time_to_ns(self.plant.t)
-        self.last_publish_wall = time.monotonic()
         self._timer_free = None
         self._timer_watchdog = None
         self._configure_timers()
@@ -259,7 +259,6 @@ class SimulatorNode(Node):
     def _check_gate(self):
         if self.gate.check():
             self.destroy_timer(self._gate_timer)
-            self.last_publish_wall = time.monotonic()
             self._publish_state()
 
     # --- parameters -----------------------------------------------------------------------------------------
@@ -271,6 +270,9 @@ class SimulatorNode(Node):
 
     def _configure_timers(self):
         node = self.cfg.node
+        sch = self.schedule
+        sch.lockstep, sch.resend_after = node.mode == 'lockstep', node.lockstep_timeout
+        sch.command_timeout_ns = cv.time_to_ns(node.command_timeout)
         self._publish_observers()  # a mode change leaves no state without them
         for attr in ('_timer_free', '_timer_watchdog'):
             timer = getattr(self, attr)
@@ -375,13 +377,14 @@ class SimulatorNode(Node):
             stamp = self.stamp
         topic = self.cmd_topics[key]
         lockstep = self.cfg.node.mode == 'lockstep'
-        if stamp > self.stamp:  # answers a state that was never published: a sender out of step, never integrated
+        verdict = self.schedule.judge(stamp)
+        if verdict == FUTURE:  # answers a state that was never published: a sender out of step, never integrated
             self.counters['future_commands'] += 1
             self._warn(f'{key}_future', f'{topic}: command stamped {stamp / cv.NS:.3f} s, after the current state '
                                         f'({self.stamp / cv.NS:.3f} s): refused '
                                         f'[{self.counters["future_commands"]} so far]')
             return
-        if stamp < self.stamp and (lockstep or self.stamp - stamp > cv.time_to_ns(self.cfg.node.command_timeout)):
+        if verdict == STALE:
             # Lockstep: answers a state already left behind (e.g. a re-send). Free run: older than the timeout.
             self.counters['stale_commands'] += 1
             if not lockstep:
@@ -392,24 +395,22 @@ class SimulatorNode(Node):
 
     def _accept_command(self, key, stamp, values, received):
         self.latency.received(stamp, key)
-        self.cmd[key] = (stamp, values, received)
+        self.schedule.command(key, stamp, values, received)
         if self.timed_out[key]:
             self.timed_out[key] = False
             self.get_logger().info(f'{self.cmd_topics[key]}: commands again')
         if self.cfg.node.mode == 'lockstep':
             self._lockstep_try_advance()
-        elif self._observers_due and all(c is not None and c[0] == self.stamp for c in self.cmd.values()):
+        elif self._observers_due and self.schedule.answered():
             # Free run: the state is answered; its observer topics go out now, in the idle rest of the period,
             # not while the next state's answer is being computed (their readers would compete for the CPU).
             self._publish_observers()
 
     # --- stepping -------------------------------------------------------------------------------------------
     def _lockstep_try_advance(self):
-        thr, jt = self.cmd['thrusters'], self.cmd['joint_torques']
-        if self.finished or thr is None or jt is None or thr[0] != self.stamp or jt[0] != self.stamp:
-            return
-        self.cmd = {'thrusters': None, 'joint_torques': None}
-        self._advance(thr[1], jt[1])
+        values = None if self.finished else self.schedule.take()
+        if values is not None:
+            self._advance(*values)
 
     def _free_run_tick(self):
         if self.finished or not self.gate.open:
@@ -418,8 +419,8 @@ class SimulatorNode(Node):
         cmds = []
         for key, n in (('thrusters', len(self.iface.thruster_names)), ('joint_torques', len(self.iface.joint_names))):
             topic = self.cmd_topics[key]
-            c = self.cmd[key]
-            age = self.plant.t - (self.sim_origin if c is None else c[2])
+            c = self.schedule.latest[key]
+            age = self.plant.t - (self.sim_origin if c is None else c.received)
             if age > self.cfg.node.command_timeout:
                 if not self.timed_out[key]:
                     self.timed_out[key] = True
@@ -429,7 +430,7 @@ class SimulatorNode(Node):
                         'commanded to zero')
                 cmds.append(np.zeros(n))
             else:
-                cmds.append(np.zeros(n) if c is None else c[1])
+                cmds.append(np.zeros(n) if c is None else c.values)
         self._advance(*cmds)
 
     def _advance(self, thrusters, joint_torques):
@@ -454,7 +455,7 @@ class SimulatorNode(Node):
     def _watchdog(self):
         if self.finished or not self.gate.open:
             return
-        if time.monotonic() - self.last_publish_wall >= self.cfg.node.lockstep_timeout:
+        if self.schedule.resend_due(time.monotonic()):
             self.counters['lockstep_waits'] += 1
             if self.counters['steps'] > 0:
                 self._warn('lockstep', f'no command for the state at t = {self.plant.t:.3f} s within '
@@ -487,7 +488,7 @@ class SimulatorNode(Node):
         self.latency.sent(ns)
         self.pub_odom.publish(self.wire_odom.encode(ns, m.q, m.nu, self.pose_var, self.twist_var))
         self.pub_js.publish(self.wire_arm.encode(ns, m.q[3:5], m.qd[3:5], s.joint_torque))
-        self.last_publish_wall = time.monotonic()
+        self.schedule.published(ns, time.monotonic())
         self._observers_due = True
         if self.cfg.node.mode != 'free_run':
             self._publish_observers()

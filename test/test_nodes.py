@@ -313,12 +313,13 @@ def test_gain_change_at_runtime_carries_the_run_over(spawn, tmp_path):
         assert len(common) > 0.9 * (until // _period_ns()[0]), key
         assert all(a[key][s] == b[key][s] for s in common), f'{key}: the run changed with the rebuild'
 
-    # The law's counters go on: updates minus the node's answers stays what it is in the unchanged run (a counter
-    # restarted at the change would drop by the ~200 updates before it).
+    # The law's counters go on: updates minus the node's answers stays what it is in the unchanged run, within the
+    # one update a /diagnostics sample may fall beside (a counter restarted at the change, 1 s into the run,
+    # would drop it by the ~200 updates before the change).
     def offsets(r):
         return {int(x['law_updates']) - int(x['answers']) for x in r['diagnostics']
                 if x['name'].endswith('/controller') and int(x['answers']) > 0}
-    assert offsets(b) and offsets(b) <= offsets(a) | {0}, (offsets(a), offsets(b))
+    assert offsets(b) and min(offsets(b)) >= min(offsets(a) | {0}) - 1, (offsets(a), offsets(b))
     assert 'parameters changed: controller.gamma' in (tmp_path / 'proc-logs' / 'controller-b.err').read_text()
 
 
