@@ -1,0 +1,192 @@
+"""The task-space law in any dimension (auvms_control.general): planar cross-check, task-space inertia, the m-D
+estimator, 6-DOF allocation, a short BlueROV2 closed loop. About 15 s (figures on the reference machine in the
+comments)."""
+import os
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from auvms_control.controller import TaskSpaceController, controller_params
+from auvms_control.general import task as T
+from auvms_control.general.allocation import WrenchAllocation
+from auvms_control.general.estimator import Estimator
+from auvms_control.general.law import planar_law
+from auvms_control.general.loop import run_closed_loop
+from auvms_sim.model import AUVMSModel
+from auvms_sim.params import config_dir, plant_params
+from auvms_sim.robot import dynamics as D
+from auvms_sim.robot.description import description_from_planar_params, load_description
+
+CFG = config_dir()
+URDF = os.path.join(CFG, 'auvms_planar.urdf')
+ROV = os.path.join(CFG, 'bluerov2_heavy_arm.yaml')
+SCENARIO = os.path.join(CFG, 'scenarios', 'bluerov2_circle.yaml')
+
+
+def _rel(a, b):
+    return float(np.abs(np.asarray(a) - np.asarray(b)).max() / max(1.0, np.abs(np.asarray(b)).max()))
+
+
+# --- the planar robot: the general law is the planar law --------------------------------------------------------
+
+def test_controller_model_is_the_planar_scaled_model():
+    pp = plant_params()
+    ref = AUVMSModel(pp.model.scaled(0.8))
+    tm = T.TaskModel(T.controller_model(description_from_planar_params(pp.model, URDF, pp.thrusters, pp.motors),
+                                        0.8), 'fast')
+    rng = np.random.default_rng(7)
+    for _ in range(10):
+        q, v = rng.uniform(-2, 2, 5), rng.normal(0, 0.5, 5)
+        M, n = tm.mass_bias(q, v)
+        assert _rel(M, ref.mass_matrix(q)) < 1e-12                     # 3e-16
+        assert _rel(n, ref.bias(q, v)) < 1e-12                         # 1e-15
+
+
+@pytest.mark.parametrize('variant', ['paper_nullspace', 'paper', 'paper_no_estimator', 'pid'])
+@pytest.mark.parametrize('backend', ['reference', 'fast'])
+def test_general_law_reproduces_the_planar_controller(variant, backend):
+    pp = plant_params()
+    cp = controller_params()
+    cp.variant = variant
+    planar = TaskSpaceController(cp, pp, backend='reference')
+    general = planar_law(cp, pp, URDF, backend)
+    q0 = np.array(pp.initial.q, float)
+    planar.reset(q0, 3)
+    general.reset(q0, 3)
+    rng = np.random.default_rng(20150707)
+    worst, saturated = 0.0, 0
+    for k in range(40):
+        spread = 0.02 if k < 20 else 0.3          # near the reference (unsaturated), then far (saturated)
+        q = q0 + rng.normal(0.0, spread, 5)
+        qd = rng.normal(0.0, spread, 5)
+        mu_d = planar.task.evaluate(q0, np.zeros(5))['mu'] + rng.normal(0.0, spread, 2)
+        a, b = rng.normal(0.0, 0.05, 2), rng.normal(0.0, 0.05, 2)
+        t = 0.005 * k
+        o1 = planar.update(t, q, qd, mu_d, a, b)
+        o2 = general.update(t, q, qd, mu_d, a, b)
+        assert not o1.held and not o2.held
+        assert o1.saturated == o2.saturated
+        saturated += o1.saturated
+        for x, y in ((o2.thrusters, o1.thrusters), (o2.joint_torques, o1.joint_torques), (o2.tau_ct, o1.tau_ct),
+                     (o2.tau_ct_applied, o1.tau_ct_applied), (o2.tau_dis_hat, o1.tau_dis_hat),
+                     (o2.error, o1.error), (o2.applied_wrench[[0, 1, 5]], o1.applied_wrench)):
+            worst = max(worst, _rel(x, y))
+    assert 0 < saturated < 40                     # both regimes were exercised
+    assert worst < 1e-9, worst                    # 3e-13 (paper_nullspace), 3e-12 (paper, fast)
+
+
+# --- the task-space inertia -------------------------------------------------------------------------------------
+
+def test_task_space_inertia_spd_and_terms_consistent():
+    desc = load_description(ROV)
+    tm = T.TaskModel(T.controller_model(desc, 0.8), 'fast')
+    tr = T.TaskModel(T.controller_model(desc, 0.8), 'reference')
+    m = tm.model
+    rng = np.random.default_rng(3)
+    worst_cond = 0.0
+    for i in range(40):
+        q = m.neutral()
+        q[:3] = rng.uniform(-1, 1, 3)
+        q[3:7] = pin.Quaternion(pin.rpy.rpyToMatrix(*rng.uniform(-0.5, 0.5, 3))).coeffs()
+        q[7:] = rng.uniform(-1.5, 1.5, 4)
+        v = rng.normal(0.0, 0.3, m.nv)
+        o = tm.evaluate(q, v)
+        M_mu = o['M_mu']
+        assert M_mu.shape == (3, 3)
+        assert np.abs(M_mu - M_mu.T).max() < 1e-12
+        eig = np.linalg.eigvalsh(M_mu)
+        assert eig.min() > 0
+        worst_cond = max(worst_cond, eig.max() / eig.min())
+        assert np.abs(o['J'] @ o['J_bar'] - np.eye(3)).max() < 1e-9           # J J_bar = I
+        if i < 5:   # the kernel's M, n against Pinocchio + NumPy
+            r = tr.evaluate(q, v)
+            for k in ('M', 'n', 'M_mu', 'N_mu', 'Mdot'):
+                assert _rel(o[k], r[k]) < 1e-8, k                             # 1e-14 (Mdot 1e-10)
+    assert worst_cond < 1e4                                                    # ~60
+
+
+# --- the m-D estimator ------------------------------------------------------------------------------------------
+
+def test_estimator_m_dimensional_converges_to_a_constant_disturbance():
+    """M mu_ddot = tau_ct + tau_dis on a 3-D point mass (N_mu = 0, dM_mu/dt = 0), eq. 10 with the estimate."""
+    M = np.array([[30.0, 2.0, -1.0], [2.0, 25.0, 0.5], [-1.0, 0.5, 40.0]])
+    tau_dis = np.array([12.0, -7.0, 4.0])
+    Gamma, Kc = 2.0 * np.eye(3), 3.0 * np.eye(3)
+    est = Estimator(40.0 * np.eye(3))
+    est.reset(np.zeros(3))
+    mu, mu_dot, integral = np.zeros(3), np.zeros(3), np.zeros(3)
+    h = 0.001
+    for _ in range(6000):
+        est.advance(h)
+        tau_hat = est.estimate(M, mu_dot)
+        e, e_dot = -mu, -mu_dot
+        chi = e_dot + 2 * Gamma @ e + Gamma @ Gamma @ integral
+        tau_ct = M @ (2 * Gamma @ e_dot + Gamma @ Gamma @ e + Kc @ chi) - tau_hat
+        est.update_rate(tau_ct, np.zeros(3), np.zeros(3), chi)
+        mu_ddot = np.linalg.solve(M, tau_ct + tau_dis)
+        mu_dot = mu_dot + h * mu_ddot
+        mu = mu + h * mu_dot
+        integral = integral + h * e
+    assert np.linalg.norm(tau_hat - tau_dis) / np.linalg.norm(tau_dis) < 0.01   # 1e-6
+    assert np.linalg.norm(mu) < 1e-4
+
+
+# --- allocation -------------------------------------------------------------------------------------------------
+
+def test_allocation_asymmetric_limits_and_exact_when_achievable():
+    m = D.RobotModel(load_description(ROV))
+    alloc = WrenchAllocation(m.B, m.thrust_min, m.thrust_max)
+    assert np.all(alloc.hi == 50.0) and np.all(alloc.lo == -40.0)
+    rng = np.random.default_rng(5)
+    # small wrenches: the pseudo-inverse, exact and unsaturated
+    for _ in range(50):
+        w = rng.normal(0.0, [10, 10, 10, 1, 1, 1])
+        f, sat = alloc.allocate(w)
+        assert not sat and np.abs(m.B @ f - w).max() < 1e-10
+    # large wrenches: never beyond +50 / -40 N
+    hit_lo = hit_hi = False
+    for _ in range(200):
+        f, sat = alloc.allocate(rng.normal(0.0, [150, 150, 150, 15, 15, 15]))
+        assert np.all(f <= 50.0 + 1e-12) and np.all(f >= -40.0 - 1e-12)
+        hit_lo |= bool(np.any(np.isclose(f, -40.0)))
+        hit_hi |= bool(np.any(np.isclose(f, 50.0)))
+    assert hit_lo and hit_hi
+    # dive + roll + pitch: the pseudo-inverse asks -40.7 N of T5 alone; pinned at -40 N, the other seven
+    # (rank 6) still make the wrench exactly
+    w = np.array([0.0, 0.0, -150.0, 1.0, 1.0, 0.0])
+    f0 = alloc.pinv @ w
+    assert f0.min() < -40.0 and np.sum(f0 < -40.0) == 1
+    f, sat = alloc.allocate(w)
+    assert sat and f.min() >= -40.0 - 1e-12 and np.abs(m.B @ f - w).max() < 1e-9
+    # planar (zero rows): the 3 x 4 planar allocation's numbers
+    from auvms_control.allocation import ThrusterAllocation
+    from auvms_sim.actuators import thruster_matrix
+    pp = plant_params()
+    pm = D.RobotModel(description_from_planar_params(pp.model, URDF, pp.thrusters, pp.motors))
+    g = WrenchAllocation(pm.B, pm.thrust_min, pm.thrust_max)
+    p = ThrusterAllocation(thruster_matrix(pp.thrusters), pp.thrusters.max_force)
+    for _ in range(50):
+        w3 = rng.normal(0.0, [60, 60, 20])
+        f1, s1 = p.allocate(w3)
+        f2, s2 = g.allocate(np.array([w3[0], w3[1], 0, 0, 0, w3[2]]))
+        assert s1 == s2 and np.abs(f1 - f2).max() < 1e-9
+
+
+# --- the BlueROV2 closed loop -----------------------------------------------------------------------------------
+
+def test_bluerov2_short_closed_loop_tracks_and_holds_the_vehicle():
+    """8 s of the issue-12 scenario (current, disturbance, 20 % model error, noise, lag): the end effector has
+    moved ~0.13 m along the circle by then, and is tracked to millimetres."""
+    r = run_closed_loop(SCENARIO, 'paper_nullspace', duration=8.0, seed=1, disturbance_reference=False)
+    t, err = r['t'], np.linalg.norm(r['error'], axis=1)
+    late = t > 4.0
+    assert np.linalg.norm(r['mu_d'][-1] - r['mu_d'][0]) > 0.1                # the task did move
+    assert np.sqrt(np.mean(err[late] ** 2)) < 2e-3                            # 0.5 mm
+    assert err[late].max() < 4e-3                                             # 0.8 mm
+    assert r['metrics']['convergence_time_s'] is not None and r['metrics']['convergence_time_s'] < 4.0  # 2.3 s
+    q = r['q']
+    assert np.abs(q[late, 2] - q[0, 2]).max() < 0.03                          # depth within 3 cm
+    rpy = np.array([pin.rpy.matrixToRpy(pin.Quaternion(x[3:7]).toRotationMatrix()) for x in q[late]])
+    assert np.abs(rpy).max() < np.radians(3.0)                                 # attitude within 3 degrees
+    assert r['metrics']['held_outputs'] == 0
