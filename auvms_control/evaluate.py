@@ -236,9 +236,51 @@ def target_check(results: dict, default: str = 'paper_nullspace') -> list[str]:
     return [f'targets, {default}: ' + '; '.join(checks)] if checks else []
 
 
+def _is_general_robot(scenario) -> bool:
+    """A robot description (URDF + YAML, auvms_sim.robot: a `bodies` section) or a scenario on one (a `robot:`
+    file name), rather than a planar parameter file: run by the general loop (auvms_control.general)."""
+    from auvms_sim.params import resolve_config
+    try:
+        import yaml
+        with open(resolve_config(scenario), encoding='utf-8') as fh:
+            data = yaml.safe_load(fh) or {}
+    except (OSError, ValueError, Exception):  # noqa: BLE001 - not readable here: the planar path says why
+        return False
+    return isinstance(data, dict) and ('bodies' in data or isinstance(data.get('robot'), str))
+
+
+def _run_general(args) -> int:
+    from auvms_sim.params import ParamError, resolve_config
+
+    from .general import law, loop
+    variants = [v for v in args.variants]
+    unknown = [v for v in variants if v not in law.VARIANTS]
+    if unknown:
+        raise UserError(f'unknown variant {unknown[0]!r} for this robot (known: {", ".join(law.VARIANTS)})')
+    try:
+        results = loop.evaluate(resolve_config(args.scenario), args.seed, args.duration, variants, log=sys.stderr)
+    except ParamError as exc:
+        raise UserError(f'bad scenario: {exc}') from None
+    print(loop.format_table(results))
+    m = results.get('paper_nullspace')
+    if m is not None and m.get('rms_error_m') is not None:
+        print(f'target, paper_nullspace: rms after 10 s {m["rms_error_m"] * 1e3:.3f} mm <= 5 mm '
+              f'({"ok" if m["rms_error_m"] <= 5e-3 else "MISSED"})')
+    if args.json:
+        try:
+            with open(args.json, 'w', encoding='utf-8') as fh:
+                json.dump(results, fh, indent=2)
+                fh.write('\n')
+        except OSError as exc:
+            raise UserError(f'cannot write {args.json}: {exc.strerror}') from None
+    return 0
+
+
 def run(args) -> int:
     if args.duration is not None and not (args.duration > 0 and math.isfinite(args.duration)):
         raise UserError(f'--duration must be a positive number of seconds, got {args.duration}')
+    if _is_general_robot(args.scenario):
+        return _run_general(args)
     unknown = [v for v in args.variants if v not in VARIANTS]
     if unknown:
         raise UserError(f'unknown variant {unknown[0]!r} (known: {", ".join(VARIANTS)})')

@@ -85,3 +85,18 @@ def test_cli_user_errors_are_one_line(argv, message, capsys):
     err = capsys.readouterr().err.strip()
     assert message in err and len(err.splitlines()) == 1
 
+
+
+def test_evaluate_runs_a_urdf_robot_through_the_general_loop(capsys, tmp_path):
+    """`auvms evaluate --scenario config/bluerov2_heavy_arm.yaml`: a robot description (URDF + YAML) is run by the
+    general loop (auvms_control.general), with the same table and JSON."""
+    import json as _json
+
+    from auvms_control import cli
+    out = tmp_path / 'brov.json'
+    assert cli.main(['evaluate', '--scenario', 'bluerov2_heavy_arm.yaml', '--duration', '12',
+                     '--variants', 'paper_nullspace', '--json', str(out)]) == 0
+    text = capsys.readouterr().out
+    assert 'paper_nullspace' in text and 'target, paper_nullspace' in text
+    m = _json.loads(out.read_text())['paper_nullspace']
+    assert m['rms_error_m'] is not None and m['rms_error_m'] < 5e-3  # the issue's aim, after 10 s
