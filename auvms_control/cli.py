@@ -24,6 +24,17 @@ SUBCOMMANDS = {
 
 
 
+def write_json(path: str, data, indent: int = 2) -> None:
+    """A subcommand's --json output (a UserError, one line, when the file cannot be written)."""
+    import json
+    try:
+        with open(path, 'w', encoding='utf-8') as fh:
+            json.dump(data, fh, indent=indent)
+            fh.write('\n')
+    except OSError as exc:
+        raise UserError(f'cannot write {path}: {exc.strerror}') from None
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(prog='auvms', description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest='command', metavar='COMMAND')

@@ -22,13 +22,12 @@ the other way round), and a different machine's floating point (BLAS, numpy vers
 """
 from __future__ import annotations
 
-import json
 import math
 import sys
 
 import numpy as np
 
-from .cli import UserError
+from .cli import UserError, write_json
 from .report import series_from_bag
 
 DEFAULT_TOLERANCE = 1e-6  # N, N m
@@ -193,12 +192,7 @@ def run(args) -> int:
                         f'compare')
     print(format_result(r, args.tolerance))
     if args.json:
-        try:
-            with open(args.json, 'w', encoding='utf-8') as fh:
-                json.dump(r, fh, indent=2)
-                fh.write('\n')
-        except OSError as exc:
-            raise UserError(f'cannot write {args.json}: {exc.strerror}') from None
+        write_json(args.json, r)
     if not r['complete']:
         print(f'auvms replay-controller: {r["bag"]} is truncated or damaged: compared its readable part',
               file=sys.stderr)

@@ -21,7 +21,6 @@ Figures (``tracking_metrics``, shared with the report and the ROS demo, which co
 """
 from __future__ import annotations
 
-import json
 import math
 import sys
 import time
@@ -31,7 +30,7 @@ import numpy as np
 from auvms_sim.params import ParamError, load_yaml, plant_params
 from auvms_sim.plant import Plant
 
-from .cli import UserError
+from .cli import UserError, write_json
 from .controller import NULLSPACE_VARIANTS, PAPER_VARIANTS, VARIANTS, TaskSpaceController, control_norm, controller_params
 from .task_model import ModelTerms
 from .trajectory import Trajectory, trajectory_params
@@ -267,12 +266,7 @@ def _run_general(args) -> int:
         print(f'target, paper_nullspace: rms after 10 s {m["rms_error_m"] * 1e3:.3f} mm <= 5 mm '
               f'({"ok" if m["rms_error_m"] <= 5e-3 else "MISSED"})')
     if args.json:
-        try:
-            with open(args.json, 'w', encoding='utf-8') as fh:
-                json.dump(results, fh, indent=2)
-                fh.write('\n')
-        except OSError as exc:
-            raise UserError(f'cannot write {args.json}: {exc.strerror}') from None
+        write_json(args.json, results)
     return 0
 
 
@@ -300,10 +294,5 @@ def run(args) -> int:
     if any('disturbance_estimate_error' in m for m in results.values()):
         print('dist err: tau_dis from the true (noise-free) state; the estimate from the noisy measurements')
     if args.json:
-        try:
-            with open(args.json, 'w', encoding='utf-8') as fh:
-                json.dump(results, fh, indent=2)
-                fh.write('\n')
-        except OSError as exc:
-            raise UserError(f'cannot write {args.json}: {exc.strerror}') from None
+        write_json(args.json, results)
     return 0

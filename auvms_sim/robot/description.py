@@ -41,7 +41,7 @@ import numpy as np
 import pinocchio as pin
 import yaml
 
-from ..params import ParamError
+from ..params import ParamError, _check_number
 
 ROOTS = ('free_flyer', 'planar', 'fixed')
 # Gauss-Legendre nodes on [0, 1] (the same 8 as auvms_sim.model): strip integrals along a cylinder.
@@ -191,16 +191,7 @@ def _mapping(key, value, known=None, required=()):
 
 
 def _num(key, value, bound=None):
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ParamError(key, f'expected a number, got {type(value).__name__} {value!r}')
-    value = float(value)
-    if not math.isfinite(value):
-        raise ParamError(key, f'must be finite, got {value}')
-    if bound == 'pos' and not value > 0:
-        raise ParamError(key, f'must be > 0, got {value}')
-    if bound == 'nonneg' and not value >= 0:
-        raise ParamError(key, f'must be >= 0, got {value}')
-    return value
+    return _check_number(key, value, bound)  # the parameters' own number rule (auvms_sim.params)
 
 
 def _vec(key, value, n, bound=None):

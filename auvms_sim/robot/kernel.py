@@ -25,6 +25,7 @@ from collections import namedtuple
 import numpy as np
 import pinocchio as pin
 
+from ..fastdyn import cholesky_solve  # the same in-place SPD solve as the planar kernel
 from .description import GL_S, GL_W
 from .dynamics import RobotModel
 
@@ -510,34 +511,6 @@ def _crba(q, K, added, R, p, oR, M):
 
 
 @njit
-def _chol_solve(M, b):
-    nn = M.shape[0]
-    for j in range(nn):
-        d = M[j, j]
-        for k in range(j):
-            d -= M[j, k] * M[j, k]
-        if d <= 0.0:
-            raise ValueError('mass matrix is not positive definite')
-        d = np.sqrt(d)
-        M[j, j] = d
-        for i in range(j + 1, nn):
-            s = M[i, j]
-            for k in range(j):
-                s -= M[i, k] * M[j, k]
-            M[i, j] = s / d
-    for i in range(nn):
-        s = b[i]
-        for k in range(i):
-            s -= M[i, k] * b[k]
-        b[i] = s / M[i, i]
-    for i in range(nn - 1, -1, -1):
-        s = b[i]
-        for k in range(i + 1, nn):
-            s -= M[k, i] * b[k]
-        b[i] = s / M[i, i]
-
-
-@njit
 def forward_dynamics(q, v, thrust, tau_j, K, added, out):
     """out = v_dot = M^-1 (tau + d - n); returns tau . v (input power, thrusters and joint torques)."""
     nb = K.bi.shape[0]
@@ -551,7 +524,7 @@ def forward_dynamics(q, v, thrust, tau_j, K, added, out):
     for i in range(nv):
         out[i] = -out[i]
     _crba(q, K, added, R, p, oR, M)
-    _chol_solve(M, out)
+    cholesky_solve(M, out)
     return pw
 
 
