@@ -26,6 +26,7 @@ import sys
 import numpy as np
 
 from auvms_sim.nodeutil import TypedParameters, defaults_of, field_docs, run_node, usage_text
+from auvms_sim.conversions import FRAME_ID
 from auvms_sim.params import ParamError, from_dict
 
 from .trajectory import JOINT_NAME, NS, SECTION, Plan, Trajectory, TrajectoryParams
@@ -56,14 +57,14 @@ START_KEYS = ('start', 'start_from_state', 'start_time')
 STAMP_TOLERANCE_NS = NS  # a start pose may lead this node's clock by 1 s of sim time (then: from the future)
 
 
-def _bad_pose(msg, now_ns: int) -> str | None:
+def _bad_pose(msg, now_ns: int, frame: str = 'world') -> str | None:
     """Why a start pose (geometry_msgs/PoseStamped) is unusable, or None: frame other than world, position not
     finite or beyond the plausibility bound, a malformed stamp, or (once a clock runs: now_ns > 0) stamped more
     than STAMP_TOLERANCE_NS after it."""
     from auvms_sim.conversions import MAX_POSITION
     x, y = msg.pose.position.x, msg.pose.position.y
-    if msg.header.frame_id not in ('world', ''):
-        return 'want frame world'
+    if msg.header.frame_id not in (frame, ''):
+        return f'want frame {frame}'
     if not (np.isfinite(x) and np.isfinite(y)):
         return 'not finite'
     if max(abs(x), abs(y)) > MAX_POSITION:
@@ -105,6 +106,12 @@ def _make_node():
                 build=_build, frozen=self._frozen, on_change=self._on_change)
             self.p = self.params.current()  # ParamError: bad value at start, exit 2
             self._refuse_unknown_overrides()
+            # The frame of the trajectory and of the start pose: the controller's world_frame (the same top-level
+            # parameter, e.g. odom or map on another stack; start only).
+            self.declare_parameter('world_frame', 'world')
+            self.world_frame = str(self.get_parameter('world_frame').value)
+            if not FRAME_ID.match(self.world_frame):
+                raise ParamError('world_frame', f'not a frame id: {self.world_frame!r}')
             self.published = 0
             self.bad_poses = 0
             self.switches = 0
@@ -113,7 +120,7 @@ def _make_node():
             self.pose_mu0 = None  # (mu0, stamp ns) of the first pose
             self.seen_ns = 0      # latest sim time seen in /clock or a pose stamp
             self.clock_ns = None  # first /clock
-            self.wire = TrajectoryWriter(JOINT_NAME)
+            self.wire = TrajectoryWriter(JOINT_NAME, self.world_frame)
             # Transient local with a history: a reader that matches late (a recorder on a loaded machine) still
             # gets the first messages, not only the newest; the controller reads with depth 1 (the newest).
             self.pub = self.create_publisher(MultiDOFJointTrajectory, 'trajectory', QoSProfile(
@@ -185,7 +192,7 @@ def _make_node():
 
         def _on_pose(self, msg):
             x, y = msg.pose.position.x, msg.pose.position.y
-            reason = _bad_pose(msg, self.get_clock().now().nanoseconds)
+            reason = _bad_pose(msg, self.get_clock().now().nanoseconds, self.world_frame)
             if reason:
                 self.bad_poses += 1
                 self.get_logger().warning(

@@ -97,7 +97,7 @@ INTERFACE_DOCS = {
     'thruster_topics': 'float64_per_thruster: one topic per thruster (thruster_names order); [] = '
                        'cmd/thrusters/<name>',
 }
-_FRAME = re.compile(r'^[A-Za-z0-9_][A-Za-z0-9_./-]*$')
+FRAME_ID = _FRAME = re.compile(r'^[A-Za-z0-9_][A-Za-z0-9_./-]*$')  # a frame id or name (no leading /)
 _TOPIC = re.compile(r'^[~/]?[A-Za-z_][A-Za-z0-9_]*(/[A-Za-z_][A-Za-z0-9_]*)*$')
 
 

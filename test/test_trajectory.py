@@ -616,7 +616,8 @@ def test_node_starts_from_the_start_parameter_at_the_first_clock(spawn, ros_node
     proc = spawn(entry_point_argv(NODE, '--ros-args', '--params-file', CONFIG, '-r', f'__ns:={ns}',
                                   '-p', 'trajectory.start_from_state:=false', '-p', 'trajectory.start:=[0.5, -0.5]',
                                   '-p', 'trajectory.mode:=goto', '-p', 'trajectory.target:=[1.5, 0.5]',
-                                  '-p', 'trajectory.goto_duration:=1.0', prog='trajectory'), name='trajectory')
+                                  '-p', 'trajectory.goto_duration:=1.0', '-p', 'world_frame:=odom',
+                                  prog='trajectory'), name='trajectory')
     node = ros_node
     reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
     clock_pub = node.create_publisher(Clock, '/clock', reliable)
@@ -633,6 +634,7 @@ def test_node_starts_from_the_start_parameter_at_the_first_clock(spawn, ros_node
         clock_pub.publish(msg)
 
     assert node.spin_until(lambda: got, timeout=60, each=publish_clock)
+    assert got[0].header.frame_id == 'odom'  # world_frame: another stack's fixed frame
     # t = 0 is the first /clock: 3.0 s; the first point one step before.
     t0 = 3 * NS
     assert _stamp_ns(got[0].header.stamp) == t0 - 50_000_000
