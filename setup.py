@@ -13,6 +13,7 @@ NODES = {
     'recorder': 'auvms_sim.recorder_node:main',
     'replay': 'auvms_sim.replay_node:main',
     'state_publisher': 'auvms_sim.state_publisher_node:main',
+    'loop': 'auvms_control.loop_node:main',
 }
 
 setup(

@@ -41,6 +41,7 @@ ENTRY_POINTS = {
     'trajectory': 'auvms_control.trajectory_node:main',
     'recorder': 'auvms_sim.recorder_node:main',
     'state_publisher': 'auvms_sim.state_publisher_node:main',
+    'loop': 'auvms_control.loop_node:main',
 }
 # The state publisher (/tf, robot_description) draws the true robot: it reads the ground truth.
 STATE_PUBLISHER_REMAPS = {'odom': 'ground_truth/odom', 'joint_states': 'ground_truth/joint_states'}

@@ -9,20 +9,22 @@ import sys
 
 import pytest
 
-from auvms_control.bench import format_table
+from auvms_control import launch
+from auvms_control.bench import composed_launcher_class, derive_ratios, format_table
+from auvms_control.loop_node import split_argv
 
 
 def _positive(x):
     return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) and x > 0
 
 
-@pytest.mark.timeout(240)
+@pytest.mark.timeout(420)
 def test_bench_reports_every_figure(tmp_path, ros_env):
     out = tmp_path / 'bench.json'
     argv = [sys.executable, '-m', 'auvms_control.cli', 'bench', '--json', str(out), '--duration', '1',
             '--lockstep-duration', '40', '--latency-duration', '3', '--pingpong-samples', '50',
-            '--recorder-seconds', '0.3', '--recorder-max-rate', '1400']
-    proc = subprocess.run(argv, env=ros_env, capture_output=True, text=True, timeout=230)
+            '--recorder-seconds', '0.3', '--recorder-max-rate', '1400', '--reference-duration', '0.1']
+    proc = subprocess.run(argv, env=ros_env, capture_output=True, text=True, timeout=410)
     assert proc.returncode == 0, proc.stderr[-3000:]
     res = json.loads(out.read_text())
 
@@ -47,6 +49,45 @@ def test_bench_reports_every_figure(tmp_path, ros_env):
         assert all(isinstance(v, float) and v >= 0 for v in cpu.values()) and cpu['total'] > 0, cpu
         assert cpu['total'] == pytest.approx(sum(v for k, v in cpu.items() if k != 'total'), abs=0.5)
 
+    # issue 16's ratios: present, finite, and each computed from the other figures of this same run
+    period = 1e6 / res['latency_rate_hz']
+    assert res['free_run_cpu_fraction'] == pytest.approx(res['free_run_cpu_us_per_period']['total'] / period)
+    assert res['latency_p99_over_pingpong_p99'] == pytest.approx(lat['p99'] / res['pingpong_p99_us'])
+    assert set(res['core_over_reference']) == {'planar', 'bluerov2_heavy_arm'}
+    for robot, ratio in res['core_over_reference'].items():
+        per = res['core_period_us'][robot]
+        assert _positive(ratio) and _positive(per['compiled']) and _positive(per['reference'])
+        assert ratio == pytest.approx(per['reference'] / per['compiled'])
+    # the planar compiled figure is core_rtf's own run: µs per control period at that factor
+    assert res['core_period_us']['planar']['compiled'] == pytest.approx(1e6 / (200.0 * res['core_rtf']))
+    for key in ('free_run_cpu_fraction', 'latency_p99_over_pingpong_p99'):
+        assert _positive(res[key]), key
+
+    # the composed variant: the simulator and controller in one process (loop), the same figures
+    for key in ('composed_lockstep_rtf', 'composed_lockstep_period_us', 'composed_lockstep_period_over_rtt',
+                'composed_free_run_cpu_fraction', 'composed_latency_p99_over_pingpong_p99',
+                'composed_lockstep_round_trip_median_us'):
+        assert _positive(res.get(key)), (key, res.get(key))
+    assert res['composed_lockstep_period_us'] == pytest.approx(1e4 / res['composed_lockstep_rtf'], rel=1e-9)
+    assert res['composed_lockstep_period_over_rtt'] == pytest.approx(res['composed_lockstep_period_us']
+                                                                     / res['pingpong_rtt_us'])
+    clat = res['composed_latency_us']
+    assert _positive(clat['median']) and clat['median'] <= clat['p99'] <= clat['max'] and clat['samples'] >= 100
+    assert res['composed_latency_p99_over_pingpong_p99'] == pytest.approx(clat['p99'] / res['pingpong_p99_us'])
+    for key in ('composed_lockstep_cpu_us_per_period', 'composed_free_run_cpu_us_per_period'):
+        cpu = res[key]
+        assert set(cpu) == {'loop', 'trajectory', 'recorder', 'total'}, key
+        assert cpu['total'] == pytest.approx(sum(v for k, v in cpu.items() if k != 'total'), abs=0.5)
+    assert res['composed_free_run_cpu_fraction'] == pytest.approx(
+        res['composed_free_run_cpu_us_per_period']['total'] / period)
+    # lockstep determinism across the variants: the same states and commands in both bags
+    assert res['lockstep_states_digest'] and res['composed_lockstep_states_digest'] == res['lockstep_states_digest']
+    assert res['composed_lockstep_same_states'] is True, res.get('composed_lockstep_difference')
+    for run in ('lockstep', 'free_run', 'composed_lockstep', 'composed_free_run'):
+        dropped = res[f'{run}_dropped_samples']
+        assert isinstance(dropped, int) and dropped >= 0, run  # the recorder's closing summary was read
+        assert res[f'{run}_recorded_odom_fraction'] > 0.9, run
+
     # the recorder: every rate tried up to the cap, the last lossless one reported, the limit named
     steps = res['recorder_steps']
     assert [s['rate'] for s in steps][:2] == [1000, 1400] and res['recorder_limit']
@@ -56,7 +97,10 @@ def test_bench_reports_every_figure(tmp_path, ros_env):
 
     # the printed table has a row for each figure
     for name in ('core_rtf', 'ros_lockstep_rtf', 'ros_lockstep_thin_rtf', 'pingpong_rtt_us', 'latency_us median',
-                 'latency_us p99', 'recorder_msgs_per_s'):
+                 'latency_us p99', 'recorder_msgs_per_s', 'core_over_reference planar',
+                 'core_over_reference bluerov2_heavy_arm', 'lockstep_period_over_rtt', 'latency_p99_over_pingpong_p99',
+                 'free_run_cpu_fraction', 'composed_lockstep_rtf', 'composed latency_us p99',
+                 'composed_free_run_cpu_fraction', 'composed_lockstep_same_states'):
         assert name in proc.stdout
     assert proc.stdout.strip() == format_table(res).strip()
 
@@ -71,3 +115,42 @@ def test_table_marks_targets():
     assert lines['ros_lockstep_rtf'].endswith('MISSED')
     assert lines['latency_us p99'].endswith('MISSED')
     assert 'target' not in lines['latency_us median'] and not lines['latency_us median'].endswith('ok')
+
+
+def test_table_marks_issue16_ratios():
+    res = {'latency_us': {'median': 900.0, 'p99': 1000.0, 'max': 4000.0, 'samples': 1000}, 'latency_rate_hz': 200.0,
+           'pingpong_rtt_us': 100.0, 'pingpong_p99_us': 200.0, 'ros_lockstep_rtf': 40.0, 'lockstep_rate_hz': 100.0,
+           'lockstep_period_us': 250.0, 'free_run_cpu_us_per_period': {'simulator': 1000.0, 'total': 1000.0},
+           'free_run_cpu_fraction': 0.2, 'free_run_recorded_odom_fraction': 0.99, 'free_run_dropped_samples': 0,
+           'core_over_reference': {'planar': 70.0, 'bluerov2_heavy_arm': 40.0},
+           'core_period_us': {'planar': {'compiled': 50.0, 'reference': 3500.0, 'what': 'x'},
+                              'bluerov2_heavy_arm': {'compiled': 100.0, 'reference': 4000.0, 'what': 'y'}}}
+    res.update(derive_ratios(res))
+    assert res['lockstep_period_over_rtt'] == 2.5 and res['latency_p99_over_pingpong_p99'] == 5.0
+    lines = {line.strip().split('  ')[0]: line for line in format_table(res).splitlines()}
+    assert lines['lockstep_period_over_rtt'].endswith('ok')
+    assert lines['latency_p99_over_pingpong_p99'].endswith('MISSED')
+    assert lines['core_over_reference planar'].endswith('ok')
+    assert lines['core_over_reference bluerov2_heavy_arm'].endswith('MISSED')
+    # 0.2 <= 0.4, but a state is missing from the bag: the target counts only with every state recorded
+    assert lines['free_run_cpu_fraction'].endswith('MISSED')
+    res['free_run_recorded_odom_fraction'] = 1.0
+    lines = {line.strip().split('  ')[0]: line for line in format_table(res).splitlines()}
+    assert lines['free_run_cpu_fraction'].endswith('ok')
+
+
+def test_composed_launcher_runs_both_nodes_in_one_process(tmp_path):
+    """The composed variant's command line: one ``loop`` process for the simulator and controller, each with its
+    own parameters, the shared scenario file and namespace; no controller process (nothing is started here)."""
+    launcher = composed_launcher_class()(None, '/auvms', ('simulator', 'controller', 'trajectory', 'recorder'),
+                                         {'simulator': {'duration': 5.0, 'mode': 'lockstep'},
+                                          'controller': {'wait_for_trajectory': True}},
+                                         {'controller.rate': 100.0}, log_dir=str(tmp_path))
+    argv = launcher.argv('simulator')
+    assert 'auvms_control.loop_node' in ' '.join(argv)
+    own, rest = split_argv(['loop', *argv[argv.index('-c') + 2:]])
+    assert own['simulator'] == {'controller.rate': 100.0, 'duration': 5.0, 'mode': 'lockstep'}
+    assert own['controller'] == {'controller.rate': 100.0, 'wait_for_trajectory': True}
+    assert rest[1:] == ['--ros-args', '--params-file', launcher.params_file, '-r', '__ns:=/auvms']
+    assert launcher.argv('trajectory') == launch.Launcher.argv(launcher, 'trajectory')
+    assert launch.ENTRY_POINTS['loop'] == 'auvms_control.loop_node:main'
