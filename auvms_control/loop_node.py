@@ -20,7 +20,8 @@ from __future__ import annotations
 
 import sys
 
-USAGE = __doc__.split('\n\n')[1].strip() + '\n'
+USAGE = ('usage: ' + __doc__.split('\n\n')[1].strip() + '\n\n' + __doc__.split('\n\n')[0].strip() + '\n\n'
+         + '\n\n'.join(__doc__.split('\n\n')[2:]).strip() + '\n')
 
 
 def split_argv(argv):
