@@ -8,7 +8,7 @@ matches their publishers. Subscriptions are raw (no deserialization) and taken b
 message's publication sequence number: a gap in a writer's numbers is a sample that never reached the bag (the
 writer's history overwrote it, or the reader's queue did, while the recorder was starved of CPU). Such drops
 are counted per topic on /diagnostics and in the closing summary, never silent. Each message is written with its
-wall-clock receive time as log time. SIGINT and SIGTERM finalize the file (the messages already received are
+wall-clock receive time (the RMW's, in arrival order across topics) as log time. SIGINT and SIGTERM finalize the file (the messages already received are
 drained first); after a SIGKILL every complete chunk stays readable (auvms_sim.bag: at most the last
 ``max_chunk_age`` s, or ``chunk_size`` bytes, are lost).
 """
@@ -205,7 +205,6 @@ class TakeLoop:
         if self._wait_set is None:
             self._wait_set = _rclpy.WaitSet(len(self.entries), 0, 0, 0, 0, 0, self.context.handle)
         ws = self._wait_set
-        taken = 0
         with contextlib.ExitStack() as stack:
             for sub, _ in self.entries:
                 stack.enter_context(sub.handle)
@@ -216,6 +215,7 @@ class TakeLoop:
             ready = ws.get_ready_entities('subscription')
             if not ready:
                 return 0
+            batch = []
             for sub, handler in self.entries:
                 if sub.handle.pointer not in ready:
                     continue
@@ -224,9 +224,13 @@ class TakeLoop:
                     got = take(sub.msg_type, True)
                     if got is None:
                         break
-                    handler(got[0], got[1])
-                    taken += 1
-        return taken
+                    batch.append((got[1].get('received_timestamp') or 0, len(batch), handler, got))
+        # In the order they arrived across topics (taken topic by topic above): a bag cut anywhere holds a prefix
+        # of the run, not one topic ahead of another.
+        batch.sort(key=lambda b: b[:2])
+        for _, _, handler, got in batch:
+            handler(got[0], got[1])
+        return len(batch)
 
 
 class Recorder(Node):
@@ -390,7 +394,8 @@ class Recorder(Node):
             if not r.declared and not self._declare(r):
                 return
             try:
-                write(r.topic, data, now())
+                # log time: when DDS received it (wall clock), not when this loop got round to writing it
+                write(r.topic, data, info.get('received_timestamp') or now())
             except (OSError, BagError) as exc:  # e.g. disk full: count and say so, keep running
                 self.write_errors += 1
                 if time.monotonic() - self._last_error_log > 5.0:

@@ -554,16 +554,7 @@ def test_observer_topics_at_their_own_periods(ros_env, tmp_path):
                   env=ros_env, log_dir=str(tmp_path / 'logs')) as launcher:
         # The recorder knows every topic before the loop can start (the lockstep simulator waits for its first
         # commands, and the controller for the trajectory node, started last).
-        log = tmp_path / 'logs' / 'recorder.err'
-
-        def recording(*names):
-            return wait_for(lambda: log.exists() and all(f'recording {NS}/{n} ' in log.read_text() for n in names),
-                            60)
-        launcher.start(['recorder', 'simulator'])
-        assert recording('odom', 'end_effector/pose', 'ground_truth/odom', 'ground_truth/thrusters')
-        launcher.start(['controller'])
-        assert recording('cmd/thrusters', 'controller/tracking_error', 'controller/body_wrench')
-        launcher.start(['trajectory'])
+        launcher.start_recorded()
         result = launcher.supervise(timeout=120)
     assert result.code == 0, result.describe()
     reader = BagReader(bag)
