@@ -61,6 +61,7 @@ example:
 """
 
 DEFAULT_EXCLUDE = '^/parameter_events$'
+BATCH_WAIT = 0.002  # s the recorder waits after a wake-up that took messages (see main)
 MATCH_CHECK_PERIOD = 0.05  # s between checks of the listed topics' matched publishers, until all have one
 
 
@@ -496,7 +497,11 @@ def main(argv=None):
         executor = make_executor()  # the node's own services and parameter events (messages: node.loop)
         executor.add_node(node)
         while not stop and rclpy.ok():
-            node.loop.spin_once(0.05)
+            if node.loop.spin_once(0.05):
+                # Let a burst (a control period's dozen messages) gather and take it in one wake-up: a wake-up per
+                # message is most of a recorder's CPU (measured: ~1150 -> 460-800 µs per 5 ms period in free run).
+                # The log times are the RMW's receive times, so the wait does not move them.
+                time.sleep(BATCH_WAIT)
             node.tick()
             executor.spin_once(timeout_sec=0)
         # Drain what has already arrived (bounded), then finalize.
