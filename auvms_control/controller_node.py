@@ -206,10 +206,12 @@ def check_trajectory(sampler, now: float | None, tolerance: float) -> None:
 def desired_at(sampler, t: float, wait: bool):
     """(mu_d, mu_dot_d, mu_ddot_d) at t from a trajectory.PointSampler, or None when the controller must wait.
 
-    Before the horizon's first point the sampler holds it (the start point, at rest): covered. After the last
-    point: None when ``wait`` (lockstep: the next message will cover it), else the last point held at rest.
+    Before the horizon's first point the sampler holds it (the start point, at rest): covered. At or after the
+    last point: None when ``wait`` (lockstep: the next message will cover it; at its very last point a window gives
+    its last quintic's end value, equal to the next window's knot only to rounding, so a run whose trajectory node
+    lags would not be bit-identical to one whose node does not), else the last point held at rest.
     """
-    if sampler is None or (wait and t > sampler.t_end):
+    if sampler is None or (wait and t >= sampler.t_end):
         return None
     return sampler.sample(t)
 

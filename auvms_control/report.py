@@ -173,13 +173,16 @@ class _Desired:
         i = int(np.searchsorted(self.starts, t, side='right')) - 1
         if i < 0:
             return self.samplers[0].sample(t) if self.holds_start else None
+        at_end = None
         for j in range(i, -1, -1):
             s = self.samplers[j]
-            if s.t_end >= t:
+            if s.t_end > t:  # inside: every such window gives the same bits (the controller uses no other)
                 return s.sample(t)
+            if s.t_end == t and at_end is None:
+                at_end = s
             if j < i - 50:  # windows only move forward: far older ones cannot cover t either
                 break
-        return None
+        return None if at_end is None else at_end.sample(t)  # a stamp only a window's last point covers
 
 
 def series_from_bag(path, namespace: str | None = None) -> dict:

@@ -81,8 +81,8 @@ def test_bench_reports_every_figure(tmp_path, ros_env):
     assert res['composed_free_run_cpu_fraction'] == pytest.approx(
         res['composed_free_run_cpu_us_per_period']['total'] / period)
     # lockstep determinism across the variants: the same states and commands in both bags
-    assert res['lockstep_states_digest'] and res['composed_lockstep_states_digest'] == res['lockstep_states_digest']
     assert res['composed_lockstep_same_states'] is True, res.get('composed_lockstep_difference')
+    assert res['lockstep_states_digest'] and res['composed_lockstep_states_digest'] == res['lockstep_states_digest']
     for run in ('lockstep', 'free_run', 'composed_lockstep', 'composed_free_run'):
         dropped = res[f'{run}_dropped_samples']
         assert isinstance(dropped, int) and dropped >= 0, run  # the recorder's closing summary was read

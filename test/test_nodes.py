@@ -303,7 +303,7 @@ def test_gain_change_at_runtime_carries_the_run_over(spawn, tmp_path):
     Set to the value it has, the change must leave the run exactly as it would have been: the lockstep state
     streams of the two runs are identical, bit for bit, and so are the law's update counters. (Any state lost in
     the rebuild, such as a null-space integral restarted from zero, changes the commands from there on.)"""
-    duration, seed = 3.0, 5
+    duration, seed = 8.0, 5  # long enough that the change (at 1 s) gets in on a loaded machine: lockstep never waits
     gamma = scenario_parameters(None)['controller']['gamma']
     rec, until = _closed_loops(spawn, tmp_path, ('a', 'b'), duration, seed,
                                changes={'b': (1.0, {'controller.gamma': [float(g) for g in gamma]})})
