@@ -282,6 +282,9 @@ class Launcher:
         # recorder (and ``observers`` more readers started before them, such as the demo's monitor) are matched.
         for name in ('simulator', 'controller'):
             self.overrides.setdefault(name, {}).setdefault('wait_for_subscribers', 1 + int(observers))
+        # the trajectory's readers: those observers and the controller
+        self.overrides.setdefault(LOOP_STARTER, {}).setdefault(
+            'wait_for_subscribers', 1 + int(observers) + ('controller' in self.nodes))
         first = [n for n in self.nodes if n != LOOP_STARTER]
         self.start(first)
         listed = set(self.overrides['recorder'].get('topics', []))

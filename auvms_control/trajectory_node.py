@@ -25,7 +25,7 @@ import sys
 
 import numpy as np
 
-from auvms_sim.nodeutil import TypedParameters, defaults_of, field_docs, run_node, usage_text
+from auvms_sim.nodeutil import ReaderGate, TypedParameters, defaults_of, field_docs, run_node, usage_text
 from auvms_sim.conversions import FRAME_ID
 from auvms_sim.params import ParamError, from_dict
 
@@ -108,6 +108,10 @@ def _make_node():
             self._refuse_unknown_overrides()
             # The frame of the trajectory and of the start pose: the controller's world_frame (the same top-level
             # parameter, e.g. odom or map on another stack; start only).
+            # Like the simulator's and controller's: no first message before the trajectory topic has this many
+            # matched readers on this writer's side (the launcher: the controller and the observers), so that a
+            # recorder gets it even when the run is over before its side of the match would complete.
+            self.declare_parameter('wait_for_subscribers', 0)
             self.declare_parameter('world_frame', 'world')
             self.world_frame = str(self.get_parameter('world_frame').value)
             if not FRAME_ID.match(self.world_frame):
@@ -121,10 +125,12 @@ def _make_node():
             self.seen_ns = 0      # latest sim time seen in /clock or a pose stamp
             self.clock_ns = None  # first /clock
             self.wire = TrajectoryWriter(JOINT_NAME, self.world_frame)
+            self._gate_timer = None
             # Transient local with a history: a reader that matches late (a recorder on a loaded machine) still
             # gets the first messages, not only the newest; the controller reads with depth 1 (the newest).
             self.pub = self.create_publisher(MultiDOFJointTrajectory, 'trajectory', QoSProfile(
                 depth=HISTORY, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+            self.gate = ReaderGate(self, [self.pub], int(self.get_parameter('wait_for_subscribers').value))
             reliable10 = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
             self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', reliable10)
             self.pose_sub = None
@@ -242,6 +248,15 @@ def _make_node():
         def _publish(self):
             if self.t_start_ns is None:
                 return
+            if not self.gate.check():  # re-checked on a wall timer: sim time stands still until the loop runs
+                if self._gate_timer is None:
+                    from rclpy.clock import Clock, ClockType
+                    self._gate_timer = self.create_timer(0.02, self._publish,
+                                                         clock=Clock(clock_type=ClockType.STEADY_TIME))
+                return
+            if self._gate_timer is not None:
+                self.destroy_timer(self._gate_timer)
+                self._gate_timer = None
             knots = self.plan.window_ns(self._now_ns(), self._dt_ns(), int(round(self.p.horizon * NS)))
             pos, vel, acc = self.plan.sample_ns(knots)
             # As CDR bytes (auvms_sim.cdr; conversions.trajectory_msg is the same message as an object, ~50x

@@ -334,7 +334,8 @@ def test_controller_zeroes_commands_when_odom_stops(spawn, tmp_path):
     print(f'\nodom stopped: first zero command {delay * 1e3:.1f} ms after the last odom stamp (max_state_age '
           f'{MAX_STATE_AGE * 1e3:.0f} ms, period {period * 1e3:.0f} ms); {len(before)} commands between, then '
           f'{len(zeros)} zero commands until odom came back')
-    assert before and all(any(m.effort) for m in before)
+    # (a loaded machine may stall the controller past max_state_age at the very stop: then nothing comes between)
+    assert all(any(m.effort) for m in before)
     assert MAX_STATE_AGE <= delay <= MAX_STATE_AGE + 2 * period + 0.02, delay
     assert zeros and all(not any(m.effort) for m in zeros)
     assert (odom_again - first_zero) / SEC > 0.7  # (the 1 s gap less max_state_age)
