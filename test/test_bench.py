@@ -39,7 +39,9 @@ def test_bench_reports_every_figure(tmp_path, ros_env):
 
     lat = res['latency_us']
     assert _positive(lat['median']) and _positive(lat['p99']) and lat['median'] <= lat['p99'] <= lat['max']
-    assert isinstance(lat['samples'], int) and lat['samples'] >= 100  # 3 s at 200 Hz, start-up aside
+    # 3 s at 200 Hz, start-up aside: ~500 on an idle machine; with half the CPU taken away 88 were measured (the
+    # loop misses periods); enough for the figures to exist, not a speed claim
+    assert isinstance(lat['samples'], int) and lat['samples'] >= 20
 
     assert res['thin_period_s'] == 0.1 and res['thin_period_us'] == pytest.approx(1e4 / res['ros_lockstep_thin_rtf'])
     for key in ('lockstep_cpu_us_per_period', 'thin_cpu_us_per_period', 'free_run_cpu_us_per_period'):
@@ -72,7 +74,7 @@ def test_bench_reports_every_figure(tmp_path, ros_env):
     assert res['composed_lockstep_period_over_rtt'] == pytest.approx(res['composed_lockstep_period_us']
                                                                      / res['pingpong_rtt_us'])
     clat = res['composed_latency_us']
-    assert _positive(clat['median']) and clat['median'] <= clat['p99'] <= clat['max'] and clat['samples'] >= 100
+    assert _positive(clat['median']) and clat['median'] <= clat['p99'] <= clat['max'] and clat['samples'] >= 20
     assert res['composed_latency_p99_over_pingpong_p99'] == pytest.approx(clat['p99'] / res['pingpong_p99_us'])
     for key in ('composed_lockstep_cpu_us_per_period', 'composed_free_run_cpu_us_per_period'):
         cpu = res[key]
