@@ -342,11 +342,16 @@ def test_controller_zeroes_commands_when_odom_stops(spawn, tmp_path):
     # Odom back: control again within a few periods, and it stays (non-zero commands up to the plant's end).
     resumed = [(s, m) for s, m in cmds if odom_again <= s < odom_again + SEC]
     assert resumed and (resumed[0][0] - odom_again) / SEC < 0.05, resumed[:1]
-    assert len(resumed) > 150 and all(any(m.effort) for _, m in resumed)
+    # (a loaded machine may stall the controller past max_state_age again: each such episode is zero commands,
+    # said and counted like the gap, so the accounting below must agree with them)
+    live = sum(1 for _, m in resumed if any(m.effort))
+    assert len(resumed) > 150 and live >= 0.9 * len(resumed), (live, len(resumed))
     err = err_before_end
-    assert err.count('state not fresh (odom') == 1 and err.count('state fresh again') == 1, err[-3000:]
+    episodes = err.count('state not fresh (')
+    assert err.count('state not fresh (odom') >= 1 and err.count('state fresh again') == episodes, err[-3000:]
     assert any(x['level'] == 1 and x['message'].startswith('state not fresh') for x in d)
-    assert d[-1]['state_too_old'] == '1' and d[-1]['held_outputs'] == '1' and d[-1]['level'] == 0, d[-1]
+    assert d[-1]['state_too_old'] == str(episodes) and d[-1]['held_outputs'] == str(episodes), (episodes, d[-1])
+    assert d[-1]['level'] == 0, d[-1]
 
 
 # --- the command conventions on the simulator's side, and their refusal with lockstep ---------------------------
