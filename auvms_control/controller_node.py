@@ -129,12 +129,8 @@ def build_config(data: dict) -> ControllerConfig:
     node = from_dict(ControllerNodeParams,
                      {k: data[k] for k in data if k in ControllerNodeParams.__annotations__})
     iface = cv.interface_from_dict(data, len(plant.thrusters.x))
-    if node.sync == 'stamp' and not iface.stamped_commands():
-        # Float64 / Float64MultiArray have no header: only JointState (and WrenchStamped) commands carry the
-        # stamp of the state they answer.
-        bad = (f'thruster_command_type {iface.thruster_command_type}'
-               if iface.thruster_command_type not in cv.STAMPED_THRUSTER_COMMANDS
-               else f'joint_command_type {iface.joint_command_type}')
+    bad = iface.unstamped_command()
+    if node.sync == 'stamp' and bad:
         raise ParamError('sync', f'sync stamp answers each state with commands stamped with it, and {bad} has no '
                                  f'stamp: use sync latest, or joint_state (thrusters: joint_state or wrench)')
     return ControllerConfig(plant, ctrl, node, iface)

@@ -70,6 +70,15 @@ class Interface:
     def per_thruster_topics(self) -> tuple:
         return self.thruster_topics or tuple(f'{THRUSTER_TOPIC}/{n}' for n in self.thruster_names)
 
+    def unstamped_command(self) -> str | None:
+        """The command convention that carries no stamp ('thruster_command_type float64_multi_array', ...), or
+        None: what the lockstep handshake (simulator mode lockstep, controller sync stamp) cannot use."""
+        if self.thruster_command_type not in STAMPED_THRUSTER_COMMANDS:
+            return f'thruster_command_type {self.thruster_command_type}'
+        if self.joint_command_type != 'joint_state':
+            return f'joint_command_type {self.joint_command_type}'
+        return None
+
     def stamped_commands(self) -> bool:
         """Both commands carry a header stamp (JointState, or WrenchStamped for the thrusters): what the lockstep
         handshake needs (a command answers the state whose stamp it carries)."""

@@ -111,12 +111,8 @@ def build_config(data: dict) -> SimulatorConfig:
     rate = data.get('controller', {}).get('rate', _controller_rate_default())
     rate = from_dict(_Rate, {'rate': rate}, 'controller.').rate
     iface = cv.interface_from_dict(data, len(plant.thrusters.x))
-    if node.mode == 'lockstep' and not iface.stamped_commands():
-        # A lockstep step waits for the commands stamped with the current state: Float64 / Float64MultiArray have
-        # no stamp to answer it with.
-        bad = (f'thruster_command_type {iface.thruster_command_type}'
-               if iface.thruster_command_type not in cv.STAMPED_THRUSTER_COMMANDS
-               else f'joint_command_type {iface.joint_command_type}')
+    bad = iface.unstamped_command()
+    if node.mode == 'lockstep' and bad:
         raise ParamError('mode', f'lockstep advances on commands stamped with the current state, and {bad} has no '
                                  f'stamp: use mode free_run, or joint_state (thrusters: joint_state or wrench)')
     return SimulatorConfig(plant, node, rate, control_substeps(rate, plant.simulation.dt), iface)
