@@ -1,20 +1,22 @@
 """ament_python build of the auvms package (colcon build / pip install)."""
+import ast
 from glob import glob
+from pathlib import Path
 
 from setuptools import find_packages, setup
 
 PACKAGE = 'auvms'
 
+
+def _executables():
+    """NODES and CLI of auvms_control/executables.py (the one list of executables), read without importing."""
+    tree = ast.parse(Path(__file__).resolve().parent / 'auvms_control' / 'executables.py'.read_text())
+    values = {t.id: ast.literal_eval(n.value) for n in tree.body if isinstance(n, ast.Assign) for t in n.targets}
+    return values['NODES'], values['CLI']
+
+
 # ros2 run auvms <exe> looks in lib/auvms/: setup.cfg points the scripts there.
-NODES = {
-    'simulator': 'auvms_sim.simulator_node:main',
-    'controller': 'auvms_control.controller_node:main',
-    'trajectory': 'auvms_control.trajectory_node:main',
-    'recorder': 'auvms_sim.recorder_node:main',
-    'replay': 'auvms_sim.replay_node:main',
-    'state_publisher': 'auvms_sim.state_publisher_node:main',
-    'loop': 'auvms_control.loop_node:main',
-}
+NODES, CLI = _executables()
 
 setup(
     name=PACKAGE,
@@ -34,6 +36,6 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [f'{name} = {target}' for name, target in NODES.items()]
-        + ['auvms = auvms_control.cli:main'],
+        + [f'auvms = {CLI}'],
     },
 )

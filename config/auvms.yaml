@@ -52,7 +52,7 @@
       dt: 0.001                 # s (1 kHz)
       seed: 1
       backend: fast             # fast (compiled kernel) | reference (Pinocchio + NumPy, ~100x slower)
-    trajectory:                 # desired end-effector motion (auvms_control/trajectory.py; the trajectory node)
+    trajectory:                 # desired end-effector motion (auvms_control/trajectory/planner.py; the trajectory node)
       mode: circle              # circle | hold (stay at the start point) | goto (quintic to target)
       radius: 2.0               # m
       period: 60.0              # s per lap, ramps included: the circle closes at laps * period
@@ -71,7 +71,7 @@
       start: [0.0, 0.0]         # m, the start point when start_from_state is false
       start_from_state: true    # start at the first pose on end_effector/pose
       start_time: -1.0          # sim time of t = 0, s; < 0: the first /clock or state message
-    controller:                 # the task-space law (auvms_control/controller.py; the controller node)
+    controller:                 # the task-space law (auvms_control/law/controller.py; the controller node)
       variant: paper_nullspace  # pid | paper_no_estimator | paper | paper_nullspace | pid_nullspace | smc
       rate: 200.0               # Hz
       model_scale: 0.8          # the controller's model: 80 % of every inertial and hydrodynamic parameter

@@ -2,7 +2,7 @@
 <!--
   The paper's planar AUVMS (Londhe et al. 2015) as URDF: a vehicle moving in the horizontal plane (x, y, yaw)
   carrying a two-link planar arm. Numbers from config/auvms.yaml (model.vehicle, model.arm, motors.max_torque),
-  inertias as auvms_sim/model.py computes them (box hull, solid cylinders along each link's x, centre of mass
+  inertias as auvms_sim/model/planar.py computes them (box hull, solid cylinders along each link's x, centre of mass
   mid-link); test/test_state_publisher.py checks the file against that model.
 
   No `world` link: base_link is the vehicle, and its planar motion is the floating (planar) base, given to the

@@ -1,5 +1,5 @@
 # BlueROV2 Heavy + a 4-joint electric arm of the Reach-Alpha-5 class: what the URDF cannot hold.
-# Read by auvms_sim.robot.description.load_description (plain nested YAML, every key checked at load).
+# Read by auvms_sim.model.description.load_description (plain nested YAML, every key checked at load).
 #
 # Sources
 #   [vB22] M. von Benzon, F. F. Sorensen, E. Uth, J. Jouffroy, J. Liniger, S. Pedersen, "An Open-Source Benchmark

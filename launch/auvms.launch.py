@@ -2,7 +2,7 @@
                                     [record:=false] [tf:=false]
 
 For a full ROS 2 Jazzy install (colcon build, then `. install/setup.sh`). It starts the same processes with the
-same arguments as the project's own launcher (`python -m auvms_control.launch`, which needs no `ros2` CLI):
+same arguments as the project's own launcher (`python -m auvms_control.tools.launch`, which needs no `ros2` CLI):
 simulator, controller and trajectory in one namespace, every one with the scenario file as --params-file.
 The scenario must be a ROS 2 parameter file (config/auvms.yaml is one); `extends:` chains are resolved only by
 the project's launcher. The launch ends when the simulator ends (its `duration`).

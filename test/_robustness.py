@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from auvms_control.rosenv import scaled
+from auvms_control.tools.rosenv import scaled
 
 REPO = Path(__file__).resolve().parent.parent
 CONFIG = REPO / 'config' / 'auvms.yaml'
@@ -21,7 +21,7 @@ SEC = 1_000_000_000
 
 def node_proc(spawn, name, *, overrides=None, params_file=CONFIG, proc_name=None, remaps=None):
     """A real node process (the launcher's command line), its output in the test's log files."""
-    from auvms_control.launch import node_argv
+    from auvms_control.tools.launch import node_argv
     return spawn(node_argv(name, str(params_file), NS, overrides, remaps), name=proc_name or name)
 
 

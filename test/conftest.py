@@ -23,7 +23,7 @@ import tempfile
 
 import pytest
 
-from auvms_control.rosenv import (DDS_PROFILE_VAR, DISCOVERY_RANGE_VAR, DOMAIN_ID_VAR, TIME_SCALE_VAR, NodeProcess,
+from auvms_control.tools.rosenv import (DDS_PROFILE_VAR, DISCOVERY_RANGE_VAR, DOMAIN_ID_VAR, TIME_SCALE_VAR, NodeProcess,
                                   measure_time_scale, ros_environment)
 
 DOMAIN_POOL = range(1, 102)  # 0 is everybody's default domain: never used by tests

@@ -21,7 +21,7 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 from visualization_msgs.msg import Marker, MarkerArray
 
-from auvms_sim.bag import (
+from auvms_sim.wire.bag import (
     DELIMITER, QOS_KEYS, BagError, BagReader, BagWriter, MessageDefinitions, qos_profile,
     read_recoverable)
 

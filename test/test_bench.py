@@ -9,9 +9,9 @@ import sys
 
 import pytest
 
-from auvms_control import launch
-from auvms_control.bench import composed_launcher_class, derive_ratios, format_table
-from auvms_control.loop_node import split_argv
+from auvms_control.tools import launch
+from auvms_control.tools.bench import composed_launcher_class, derive_ratios, format_table
+from auvms_control.ros.loop_node import split_argv
 
 
 def _positive(x):
@@ -21,7 +21,7 @@ def _positive(x):
 @pytest.mark.timeout(420)
 def test_bench_reports_every_figure(tmp_path, ros_env):
     out = tmp_path / 'bench.json'
-    argv = [sys.executable, '-m', 'auvms_control.cli', 'bench', '--json', str(out), '--duration', '1',
+    argv = [sys.executable, '-m', 'auvms_control.tools.cli', 'bench', '--json', str(out), '--duration', '1',
             '--lockstep-duration', '40', '--latency-duration', '3', '--pingpong-samples', '50',
             '--recorder-seconds', '0.3', '--recorder-max-rate', '1400', '--reference-duration', '0.1']
     proc = subprocess.run(argv, env=ros_env, capture_output=True, text=True, timeout=410)
@@ -149,10 +149,10 @@ def test_composed_launcher_runs_both_nodes_in_one_process(tmp_path):
                                           'controller': {'wait_for_trajectory': True}},
                                          {'controller.rate': 100.0}, log_dir=str(tmp_path))
     argv = launcher.argv('simulator')
-    assert 'auvms_control.loop_node' in ' '.join(argv)
+    assert 'auvms_control.ros.loop_node' in ' '.join(argv)
     own, rest = split_argv(['loop', *argv[argv.index('-c') + 2:]])
     assert own['simulator'] == {'controller.rate': 100.0, 'duration': 5.0, 'mode': 'lockstep'}
     assert own['controller'] == {'controller.rate': 100.0, 'wait_for_trajectory': True}
     assert rest[1:] == ['--ros-args', '--params-file', launcher.params_file, '-r', '__ns:=/auvms']
     assert launcher.argv('trajectory') == launch.Launcher.argv(launcher, 'trajectory')
-    assert launch.ENTRY_POINTS['loop'] == 'auvms_control.loop_node:main'
+    assert launch.ENTRY_POINTS['loop'] == 'auvms_control.ros.loop_node:main'

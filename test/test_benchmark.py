@@ -6,13 +6,13 @@ import math
 import numpy as np
 import pytest
 
-from auvms_control import benchmark as bm
-from auvms_control import cli
-from auvms_control.controller import ControllerParams, TaskSpaceController
-from auvms_control.trajectory import Trajectory, trajectory_params
-from auvms_sim import fastdyn
-from auvms_sim.params import from_dict, load_yaml, plant_params
-from auvms_sim.plant import Plant
+from auvms_control.tools import benchmark as bm
+from auvms_control.tools import cli
+from auvms_control.law.controller import ControllerParams, TaskSpaceController
+from auvms_control.trajectory.planner import Trajectory, trajectory_params
+from auvms_sim.model import fastdyn
+from auvms_sim.common.params import from_dict, load_yaml, plant_params
+from auvms_sim.plant.plant import Plant
 
 TINY = 0.5  # s per run
 

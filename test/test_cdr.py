@@ -1,5 +1,5 @@
-"""auvms_sim.cdr against rclpy's own serialization (the reference): the writers give the message that
-auvms_sim.conversions builds from the same numbers (equal once read back by deserialize_message: rclpy leaves
+"""auvms_sim.wire.cdr against rclpy's own serialization (the reference): the writers give the message that
+auvms_sim.wire.conversions builds from the same numbers (equal once read back by deserialize_message: rclpy leaves
 padding bytes uninitialized, so the bytes themselves differ there); the readers give the fields
 of deserialize_message; truncated or garbled bytes give a MessageError, never another exception."""
 import math
@@ -8,9 +8,8 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from auvms_sim import cdr
-from auvms_sim import conversions as cv
-
+from auvms_sim.wire import cdr
+from auvms_sim.wire import conversions as cv
 from geometry_msgs.msg import PoseStamped, Vector3Stamped, WrenchStamped
 from nav_msgs.msg import Odometry
 from rclpy.serialization import deserialize_message, serialize_message
@@ -178,7 +177,8 @@ def test_the_loop_types_round_trip_through_rclpy():
 def test_trajectory_equals_rclpy_and_reads_back(ns, rows):
     from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-    from auvms_control.trajectory import JOINT_NAME, trajectory_from_cdr
+    from auvms_sim.wire.conversions import TRAJECTORY_JOINT as JOINT_NAME
+    from auvms_sim.wire.cdr import trajectory_from_cdr
     rows = sorted(rows)
     offsets = [r[0] for r in rows]
     pos, vel, acc = (np.array([r[1 + 2 * k:3 + 2 * k] for r in rows], float).reshape(-1, 2) for k in range(3))
@@ -270,15 +270,14 @@ def test_fast_readers_fall_back_on_other_layouts():
 def test_trajectory_fast_read_equals_the_full_parse(ns, rows, dsec, rclpy_bytes):
     """The controller's fast path for the trajectory node's layout gives what the general parser gives (also for
     rclpy's bytes, which take the general path, and for a negative Duration written into the layout)."""
-    from auvms_control import trajectory as tj
     rows = sorted(rows, key=lambda r: r[0])
     offsets = [r[0] for r in rows]
     pos = np.array([r[1:3] for r in rows], float).reshape(-1, 2)
     vel = np.array([r[2:4] for r in rows], float).reshape(-1, 2)
     acc = np.array([r[1:4:2] for r in rows], float).reshape(-1, 2)
-    w = cdr.TrajectoryWriter(tj.JOINT_NAME)
+    w = cdr.TrajectoryWriter(cv.TRAJECTORY_JOINT)
     if rclpy_bytes:
-        data = serialize_message(cv.trajectory_msg(ns, offsets, pos, vel, acc, tj.JOINT_NAME))
+        data = serialize_message(cv.trajectory_msg(ns, offsets, pos, vel, acc, cv.TRAJECTORY_JOINT))
     else:
         data = bytearray(w.encode(ns, offsets, pos, vel, acc))
         if rows:  # a foreign sender's negative time_from_start in the first point
@@ -286,13 +285,13 @@ def test_trajectory_fast_read_equals_the_full_parse(ns, rows, dsec, rclpy_bytes)
             data[off:off + 4] = dsec.to_bytes(4, 'little', signed=True)
         data = bytes(data)
         assert w.read(data) is not None
-    fast = tj.trajectory_from_cdr(data)
-    original = tj._FAST_LAYOUT
+    fast = cdr.trajectory_from_cdr(data)
+    original = cdr._FAST_LAYOUT
     try:
-        tj._FAST_LAYOUT = type('NoMatch', (), {'read': staticmethod(lambda d: None), 'frame_id': cv.WORLD})()
-        full = tj.trajectory_from_cdr(data)
+        cdr._FAST_LAYOUT = type('NoMatch', (), {'read': staticmethod(lambda d: None), 'frame_id': cv.WORLD})()
+        full = cdr.trajectory_from_cdr(data)
     finally:
-        tj._FAST_LAYOUT = original
+        cdr._FAST_LAYOUT = original
     assert fast[0] == full[0]
     for a, b in zip(fast[1], full[1]):
         np.testing.assert_array_equal(a, b)

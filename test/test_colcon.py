@@ -4,7 +4,7 @@ install: the ament index entry, share/auvms/{package.xml,config}, and lib/auvms/
 Built twice, as a plain install and with --symlink-install (what developers use in a workspace). The
 executables run the way `ros2 run` does after `. install/setup.sh`: the sourced environment (AMENT_PREFIX_PATH,
 PYTHONPATH from colcon's hooks), the package prefix found through the ament index, then lib/auvms/<exe>.
-The node list is read from setup.py's NODES, so nodes are covered as they are added.
+The node list is read from auvms_control/executables.py's NODES (what setup.py installs), so nodes are covered as they are added.
 """
 import ast
 import json
@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pytest
 
-from auvms_control.rosenv import entry_point_argv
+from auvms_control.tools.rosenv import entry_point_argv
 
 for _mod in ('colcon_core', 'colcon_ros', 'colcon_python_setup_py'):
     pytest.importorskip(_mod, reason=f'{_mod} is not installed (make venv installs colcon from PyPI)')
@@ -28,12 +28,12 @@ CLI = 'auvms'  # the human CLI, installed beside the nodes
 
 
 def _setup_py_nodes():
-    """NODES from setup.py, read without running setup()."""
-    tree = ast.parse((REPO / 'setup.py').read_text())
+    """The NODES that setup.py installs: auvms_control/executables.py's, read without importing (as setup.py does)."""
+    tree = ast.parse((REPO / 'auvms_control' / 'executables.py').read_text())
     for node in tree.body:
         if isinstance(node, ast.Assign) and any(getattr(t, 'id', None) == 'NODES' for t in node.targets):
             return dict(ast.literal_eval(node.value))
-    raise AssertionError('setup.py defines no NODES dict')
+    raise AssertionError('auvms_control/executables.py defines no NODES dict')
 
 
 NODES = _setup_py_nodes()

@@ -24,19 +24,19 @@ PY = sys.executable
 
 
 def _cli(*args):
-    return [PY, '-m', 'auvms_control.cli', *args]
+    return [PY, '-m', 'auvms_control.tools.cli', *args]
 
 
 def _node(exe, *args):
-    from auvms_control.launch import ENTRY_POINTS
-    from auvms_control.rosenv import entry_point_argv
-    target = ENTRY_POINTS.get(exe, 'auvms_sim.replay_node:main')
+    from auvms_control.tools.launch import ENTRY_POINTS
+    from auvms_control.tools.rosenv import entry_point_argv
+    target = ENTRY_POINTS.get(exe, 'auvms_sim.ros.replay_node:main')
     return entry_point_argv(target, *args, prog=exe)
 
 
 def _files(d):
     """The bad files: {name: path}."""
-    from auvms_sim.params import load_yaml
+    from auvms_sim.common.params import load_yaml
     full = load_yaml(str(CONFIG))
     del full['model']['vehicle']['length']
     files = {
@@ -76,7 +76,7 @@ def _cases(f, out):
                       'auvms evaluate: error:'))
         cases.append((f'demo-{name}', _cli('demo', '--scenario', f[name], '--duration', '0.1', '--out',
                                            f'{out}/demo-{name}'), frags, 'auvms demo: error: bad scenario:'))
-        cases.append((f'launch-{name}', [PY, '-m', 'auvms_control.launch', '--scenario', f[name], '--duration', '0.1',
+        cases.append((f'launch-{name}', [PY, '-m', 'auvms_control.tools.launch', '--scenario', f[name], '--duration', '0.1',
                                          '--log-dir', f'{out}/launch-{name}'], frags, 'launch: bad scenario:'))
     pf = '--params-file'
     nodes = [
@@ -117,7 +117,7 @@ def _cases(f, out):
 @pytest.fixture(scope='module')
 def outcomes(tmp_path_factory, ros_domain_id):
     """Every case run once, four at a time: {id: (argv, fragments, prefix, returncode, stdout, stderr)}."""
-    from auvms_control.rosenv import ros_environment
+    from auvms_control.tools.rosenv import ros_environment
     d = tmp_path_factory.mktemp('config_errors')
     cases = _cases(_files(d), d)
     env = ros_environment(domain_id=ros_domain_id)

@@ -1,17 +1,17 @@
-"""The controller core (auvms_control.controller, estimator, allocation, task_model) without ROS."""
+"""The controller core (auvms_control.law.controller, estimator, allocation, task_model) without ROS."""
 import math
 
 import numpy as np
 import pytest
 
-from auvms_sim.actuators import thruster_matrix
-from auvms_sim.params import ParamError, from_dict, load_yaml, plant_params, resolve_config
-from auvms_sim.plant import Plant
-from auvms_control.allocation import ThrusterAllocation
-from auvms_control.controller import (ControllerParams, TaskSpaceController, controller_params, gain_matrix)
-from auvms_control.evaluate import lumped_disturbance, run_closed_loop, tracking_metrics
-from auvms_control.task_model import ModelTerms, TaskModel
-from auvms_control.trajectory import Trajectory, trajectory_params
+from auvms_sim.model.actuators import thruster_matrix
+from auvms_sim.common.params import ParamError, from_dict, load_yaml, plant_params, resolve_config
+from auvms_sim.plant.plant import Plant
+from auvms_control.law.allocation import ThrusterAllocation
+from auvms_control.law.controller import (ControllerParams, TaskSpaceController, controller_params, gain_matrix)
+from auvms_control.tools.evaluate import lumped_disturbance, run_closed_loop, tracking_metrics
+from auvms_control.law.task_model import ModelTerms, TaskModel
+from auvms_control.trajectory.planner import Trajectory, trajectory_params
 
 
 def ideal_exact():

@@ -13,8 +13,8 @@ import json
 import numpy as np
 import pytest
 
-from auvms_control import cli
-from auvms_control.cli import UserError
+from auvms_control.tools import cli
+from auvms_control.tools.cli import UserError
 from test_report import NS, _truncated_copy, make_lockstep_bag
 
 EXACT = 1e-12  # N, N m
@@ -27,7 +27,7 @@ def lockstep_bag(tmp_path_factory, ros_domain_id):
 
 @pytest.fixture(scope='session')
 def replayed(lockstep_bag):
-    from auvms_control.controller_replay import replay_controller
+    from auvms_control.tools.controller_replay import replay_controller
     bag, params = lockstep_bag
     return replay_controller(bag, str(params))
 
@@ -70,8 +70,8 @@ def test_cli_passes_exact_replay_and_fails_a_changed_controller(lockstep_bag, tm
 
 
 def test_truncated_bag_replays_its_readable_part(lockstep_bag, replayed, tmp_path, capsys):
-    from auvms_control.controller_replay import replay_controller
-    from auvms_sim.bag import BagReader, BagWriter
+    from auvms_control.tools.controller_replay import replay_controller
+    from auvms_sim.wire.bag import BagReader, BagWriter
     bag, params = lockstep_bag
     # The recorder may take the latched trajectory message late (discovery), so it can stand anywhere in the
     # file. Rewrite the bag with its first trajectory message first (log time just before the first message),
@@ -98,8 +98,8 @@ def test_truncated_bag_replays_its_readable_part(lockstep_bag, replayed, tmp_pat
 
 
 def test_bag_without_commands_or_trajectory_is_refused(lockstep_bag, tmp_path, capsys):
-    from auvms_control.controller_replay import replay_controller
-    from auvms_sim.bag import BagReader, BagWriter
+    from auvms_control.tools.controller_replay import replay_controller
+    from auvms_sim.wire.bag import BagReader, BagWriter
     reader = BagReader(lockstep_bag[0])
     keep = [f'{NS}/odom', f'{NS}/joint_states']
     states_only = tmp_path / 'states.mcap'
@@ -119,7 +119,7 @@ def test_bag_without_commands_or_trajectory_is_refused(lockstep_bag, tmp_path, c
 def test_replay_uses_the_recorded_states_in_stamp_order(lockstep_bag):
     """The series the replay runs on: one row per state stamp (re-sent states read once), increasing, the
     heading continuous, nothing refused."""
-    from auvms_control.report import series_from_bag
+    from auvms_control.tools.report import series_from_bag
     s = series_from_bag(lockstep_bag[0])
     assert np.all(np.diff(s['t_ns']) == 5_000_000)
     assert np.all(np.abs(np.diff(s['q'][:, 2])) < 0.1)

@@ -6,7 +6,7 @@ lengths; any stamp the message type allows) go into:
 * conversions.odometry_to_vehicle, joint_state_to_arm (also as drivers send them: more joints, any order, no
   velocity), parse_command, float_array_command, float_command, wrench_from_fields (simulator and controller
   inputs), then state_from_messages on what they accept;
-* trajectory.trajectory_from_cdr (the controller node reads its trajectory input raw, as CDR bytes), then
+* cdr.trajectory_from_cdr (the controller node reads its trajectory input raw, as CDR bytes), then
   from_points and the node's check_trajectory, on serialized random messages, on the same bytes truncated or with
   bytes changed, and on arbitrary bytes; for a well-formed message it agrees with the message path
   (points_from_msg).
@@ -20,8 +20,7 @@ import numpy as np
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
-from auvms_sim import conversions as cv
-
+from auvms_sim.wire import conversions as cv
 SETTINGS = settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
 SPECIAL = [math.nan, math.inf, -math.inf, 0.0, -0.0, 1e308, -1e308, 5e-324, 1e4, 1e4 + 1e-9, 50.0, 100.0]
@@ -217,8 +216,9 @@ def trajectories(draw):
 
 def _trajectory_or_refusal(data, now):
     """What the controller node does with a trajectory's bytes: the sampler, or None for the refusal."""
-    from auvms_control.controller_node import check_trajectory
-    from auvms_control.trajectory import from_points, trajectory_from_cdr
+    from auvms_control.ros.controller_node import check_trajectory
+    from auvms_control.trajectory.planner import from_points
+    from auvms_sim.wire.cdr import trajectory_from_cdr
     try:
         frame_id, points = trajectory_from_cdr(data)
         sampler = from_points(*points)
@@ -247,7 +247,7 @@ def _check_sampler(sampler, times):
 def test_trajectory_from_message_is_finite_or_refused(msg, now_offset, times):
     from rclpy.serialization import serialize_message
 
-    from auvms_control.trajectory import points_from_msg
+    from auvms_sim.wire.conversions import points_from_msg
     stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
     now = None if now_offset is None else stamp + now_offset  # the clock near the message's times, or unknown
     data = serialize_message(msg)

@@ -15,19 +15,19 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from auvms_control.rosenv import entry_point_argv, wait_for
+from auvms_control.tools.rosenv import entry_point_argv, wait_for
 
 DURATION, SEED = 60.0, 3  # one lap of the circle: the whole demo, whose bag must replay exactly
 
 
 def _demo(spawn, out, *args, name='demo'):
-    argv = entry_point_argv('auvms_control.cli:main', 'demo', '--out', out, *map(str, args), prog='auvms')
+    argv = entry_point_argv('auvms_control.tools.cli:main', 'demo', '--out', out, *map(str, args), prog='auvms')
     return spawn(argv, name=name)
 
 
 @pytest.mark.ros
 def test_demo_over_ros_matches_the_offline_evaluation(spawn, tmp_path):
-    from auvms_control.evaluate import run_closed_loop
+    from auvms_control.tools.evaluate import run_closed_loop
     out = tmp_path / 'demo'
     proc = _demo(spawn, out, '--duration', DURATION, '--seed', SEED)
     assert proc.wait(timeout=240) == 0, proc.output()[1][-3000:]
@@ -73,7 +73,7 @@ def test_demo_over_ros_matches_the_offline_evaluation(spawn, tmp_path):
     assert f'{DURATION:.2f}/{DURATION:g} s sim (100 %)' in err  # the progress line reached the end
     _bag_holds_the_whole_run(out)
     # The controller replayed offline on the bag gives the recorded commands, bit for bit, over the whole run.
-    from auvms_control.controller_replay import replay_controller
+    from auvms_control.tools.controller_replay import replay_controller
     r = replay_controller(str(out / 'demo.mcap'), str(out / 'logs' / 'params.yaml'), SEED, tolerance=0.0)
     assert r['compared'] == n and r['uncovered'] == 0 and r['missing_commands'] == 0, r
     assert r['max_command_diff'] == 0.0 and r['first_difference'] is None, r
@@ -85,8 +85,8 @@ def _bag_holds_the_whole_run(out):
     """Every topic of the run starts at t = 0 in the bag (first stamp within one control period), and the bag
     holds every message each publisher sent: the recorder saw each writer's sequence numbers from 1 to its
     count, without a gap."""
-    from auvms_sim.bag import BagReader
-    from auvms_sim.topics import CONTRACT, full_name
+    from auvms_sim.wire.bag import BagReader
+    from auvms_sim.common.topics import CONTRACT, full_name
     reader = BagReader(out / 'demo.mcap')
     first = {}
     for m, d in reader.decoded_messages():
@@ -101,7 +101,7 @@ def _bag_holds_the_whole_run(out):
         if not t.publisher:  # /diagnostics: several writers, no single sequence
             continue
         if t.publisher == 'state_publisher' and name not in reader.topics:
-            from auvms_sim.state_publisher_node import tf2_msgs_problem
+            from auvms_sim.ros.state_publisher_node import tf2_msgs_problem
             assert tf2_msgs_problem(), f'{name}: not recorded although tf2_msgs is installed'
             continue
         if t.name not in ('markers', 'robot_description', '/tf', '/tf_static'):  # (no header of their own)

@@ -43,8 +43,8 @@ def test_parameters_md_is_what_the_script_writes_now():
 
 
 def test_parameters_md_lists_every_parameter_of_simulator_and_controller():
-    from auvms_control import controller_node
-    from auvms_sim import simulator_node
+    from auvms_control.ros import controller_node
+    from auvms_sim.ros import simulator_node
     text = (REPO / 'docs' / 'parameters.md').read_text(encoding='utf-8')
     for name in list(simulator_node.all_defaults()) + list(controller_node.all_defaults()):
         assert f'| `{name}` |' in text, name
@@ -86,7 +86,7 @@ def test_relative_links_in_readme_and_docs_lead_to_files():
 
 
 def test_topics_md_lists_the_contract():
-    from auvms_sim.topics import CONTRACT
+    from auvms_sim.common.topics import CONTRACT
     text = (REPO / 'docs' / 'topics.md').read_text(encoding='utf-8')
     rows = {m.group(1): m.group(2) for m in re.finditer(r'^\| `([^`]+)` \| `([^`]+)` \|', text, re.M)}
     for t in CONTRACT:

@@ -4,8 +4,8 @@ import json
 import numpy as np
 import pytest
 
-from auvms_control import cli
-from auvms_control.evaluate import run_closed_loop, tracking_metrics
+from auvms_control.tools import cli
+from auvms_control.tools.evaluate import run_closed_loop, tracking_metrics
 
 
 def test_tracking_metrics_on_known_series():
@@ -89,10 +89,10 @@ def test_cli_user_errors_are_one_line(argv, message, capsys):
 
 def test_evaluate_runs_a_urdf_robot_through_the_general_loop(capsys, tmp_path):
     """`auvms evaluate --scenario config/bluerov2_heavy_arm.yaml`: a robot description (URDF + YAML) is run by the
-    general loop (auvms_control.general), with the same table and JSON."""
+    general loop (auvms_control.law.general), with the same table and JSON."""
     import json as _json
 
-    from auvms_control import cli
+    from auvms_control.tools import cli
     out = tmp_path / 'brov.json'
     assert cli.main(['evaluate', '--scenario', 'bluerov2_heavy_arm.yaml', '--duration', '12',
                      '--variants', 'paper_nullspace', '--json', str(out)]) == 0

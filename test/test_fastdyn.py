@@ -2,10 +2,10 @@
 import numpy as np
 import pytest
 
-from auvms_sim import fastdyn as F
-from auvms_sim.actuators import thruster_matrix
-from auvms_sim.model import AUVMSModel
-from auvms_sim.params import ModelParams, from_dict, plant_params
+from auvms_sim.model import fastdyn as F
+from auvms_sim.model.actuators import thruster_matrix
+from auvms_sim.model.planar import AUVMSModel
+from auvms_sim.common.params import ModelParams, from_dict, plant_params
 
 FLAGS = [
     {},
@@ -55,7 +55,7 @@ def test_fast_plant_matches_reference_plant(scenario):
     """Both backends of Plant, 2 s of varying commands with lag, noise, current, friction: the same run."""
     import dataclasses
 
-    from auvms_sim.plant import Plant
+    from auvms_sim.plant.plant import Plant
     pp = plant_params(scenario)
     ref = Plant(dataclasses.replace(pp, simulation=dataclasses.replace(pp.simulation, backend='reference')))
     fast = Plant(dataclasses.replace(pp, simulation=dataclasses.replace(pp.simulation, backend='fast')))

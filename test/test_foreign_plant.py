@@ -32,8 +32,8 @@ import time
 import numpy as np
 import pytest
 
-from auvms_control.launch import node_argv
-from auvms_control.rosenv import wait_for
+from auvms_control.tools.launch import node_argv
+from auvms_control.tools.rosenv import wait_for
 
 from _robustness import CONFIG, NS, SEC, Probe, diagnostics, stamp_of
 
@@ -245,7 +245,7 @@ def _spin_while(probe, plant, timeout):
 
 
 def test_controller_holds_a_foreign_plant_on_the_circle(spawn, tmp_path):
-    from auvms_control.trajectory import sampler_from_msg
+    from auvms_control.trajectory.planner import sampler_from_msg
 
     duration = 18.0  # s of the plant after the controller's first command
     probe = Probe()
@@ -357,7 +357,7 @@ def test_controller_zeroes_commands_when_odom_stops(spawn, tmp_path):
 # --- the command conventions on the simulator's side, and their refusal with lockstep ---------------------------
 
 def _config(module, **values):
-    from auvms_sim.params import unflatten
+    from auvms_sim.common.params import unflatten
     data = module.all_defaults()
     data.update(values)
     return module.build_config(unflatten(data))
@@ -366,9 +366,9 @@ def _config(module, **values):
 def test_lockstep_refuses_commands_without_a_stamp():
     """Float64 and Float64MultiArray carry no stamp: refused with sync stamp (controller) and lockstep (simulator),
     the message naming both parameters; WrenchStamped and JointState carry one and are taken."""
-    from auvms_control import controller_node
-    from auvms_sim import simulator_node
-    from auvms_sim.params import ParamError
+    from auvms_control.ros import controller_node
+    from auvms_sim.ros import simulator_node
+    from auvms_sim.common.params import ParamError
     for kind in ('float64_multi_array', 'float64_per_thruster'):
         with pytest.raises(ParamError, match=f'^sync: .*thruster_command_type {kind} has no stamp.*sync latest'):
             _config(controller_node, thruster_command_type=kind)

@@ -1,4 +1,4 @@
-"""The task-space law in any dimension (auvms_control.general): planar cross-check, task-space inertia, the m-D
+"""The task-space law in any dimension (auvms_control.law.general): planar cross-check, task-space inertia, the m-D
 estimator, 6-DOF allocation, a short BlueROV2 closed loop. About 15 s (figures on the reference machine in the
 comments)."""
 import os
@@ -7,16 +7,16 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from auvms_control.controller import TaskSpaceController, controller_params
-from auvms_control.general import task as T
-from auvms_control.general.allocation import WrenchAllocation
-from auvms_control.general.estimator import Estimator
-from auvms_control.general.law import planar_law
-from auvms_control.general.loop import run_closed_loop
-from auvms_sim.model import AUVMSModel
-from auvms_sim.params import config_dir, plant_params
-from auvms_sim.robot import dynamics as D
-from auvms_sim.robot.description import description_from_planar_params, load_description
+from auvms_control.law.controller import TaskSpaceController, controller_params
+from auvms_control.law.general import task as T
+from auvms_control.law.general.allocation import WrenchAllocation
+from auvms_control.law.general.estimator import Estimator
+from auvms_control.law.general.law import planar_law
+from auvms_control.tools.general_loop import run_closed_loop
+from auvms_sim.model.planar import AUVMSModel
+from auvms_sim.common.params import config_dir, plant_params
+from auvms_sim.model import dynamics as D
+from auvms_sim.model.description import description_from_planar_params, load_description
 
 CFG = config_dir()
 URDF = os.path.join(CFG, 'auvms_planar.urdf')
@@ -160,8 +160,8 @@ def test_allocation_asymmetric_limits_and_exact_when_achievable():
     f, sat = alloc.allocate(w)
     assert sat and f.min() >= -40.0 - 1e-12 and np.abs(m.B @ f - w).max() < 1e-9
     # planar (zero rows): the 3 x 4 planar allocation's numbers
-    from auvms_control.allocation import ThrusterAllocation
-    from auvms_sim.actuators import thruster_matrix
+    from auvms_control.law.allocation import ThrusterAllocation
+    from auvms_sim.model.actuators import thruster_matrix
     pp = plant_params()
     pm = D.RobotModel(description_from_planar_params(pp.model, URDF, pp.thrusters, pp.motors))
     g = WrenchAllocation(pm.B, pm.thrust_min, pm.thrust_max)

@@ -1,18 +1,42 @@
-"""The layers never cross: the lower package (auvms_sim: model, plant, wire formats, topics, bags, its nodes) never
-imports the upper one (auvms_control: the law, the planner, the tools), and the core (dynamics, law, estimator,
-allocation, trajectory, parameters, bag I/O) imports no rclpy. Checked on the source (every import statement,
-function-level ones included) and by importing the core with rclpy made unimportable."""
+"""The layers never cross. Between the packages: auvms_sim (the shared layer, the model, the plant, their nodes)
+never imports auvms_control (the law, the planner, their nodes, the tools). Inside each, the folders import only
+downwards (docs/architecture.md, "Modules and layers"). And the core (every module outside a ``ros`` folder and
+the tools that talk to ROS) imports no rclpy: checked on the source (every import statement, function-level ones
+included) and by importing the core with rclpy made unimportable."""
 import ast
 import subprocess
 import sys
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parent.parent
-CORE = ('auvms_sim.params', 'auvms_sim.model', 'auvms_sim.fastdyn', 'auvms_sim.actuators', 'auvms_sim.sensors',
-        'auvms_sim.plant', 'auvms_sim.bag', 'auvms_sim.topics', 'auvms_sim.latency', 'auvms_sim.errors',
-        'auvms_sim.robot.description', 'auvms_sim.robot.dynamics', 'auvms_sim.robot.kernel',
-        'auvms_control.controller', 'auvms_control.estimator', 'auvms_control.allocation',
-        'auvms_control.task_model', 'auvms_control.fastlaw', 'auvms_control.trajectory', 'auvms_control.evaluate')
+# folder -> the project folders it may import (besides itself)
+ALLOWED = {
+    'auvms_sim.common': set(),
+    'auvms_sim.wire': {'auvms_sim.common'},
+    'auvms_sim.model': {'auvms_sim.common'},
+    'auvms_sim.plant': {'auvms_sim.common', 'auvms_sim.model'},
+    'auvms_sim.ros': {'auvms_sim.common', 'auvms_sim.wire', 'auvms_sim.model', 'auvms_sim.plant'},
+    'auvms_control.law': {'auvms_sim.common', 'auvms_sim.model'},
+    'auvms_control.trajectory': {'auvms_sim.common', 'auvms_sim.wire'},
+    'auvms_control.ros': {'auvms_sim.common', 'auvms_sim.wire', 'auvms_sim.model', 'auvms_sim.plant', 'auvms_sim.ros',
+                          'auvms_control.law', 'auvms_control.trajectory'},
+}
+ROS_TOOLS = {'bench', 'demo', 'report', 'rosenv'}  # tools that start or talk to ROS nodes themselves
+
+
+def _modules():
+    """(dotted module name, path) of every module of both packages."""
+    for p in sorted(REPO.glob('auvms_*/**/*.py')):
+        parts = p.relative_to(REPO).with_suffix('').parts
+        yield '.'.join(parts[:-1] if parts[-1] == '__init__' else parts), p
+
+
+def _folder(mod: str) -> str:
+    return '.'.join(mod.split('.')[:2])
+
+
+CORE = tuple(m for m, _ in _modules() if '.ros' not in m and not (m.startswith('auvms_control.tools.')
+                                                                    and m.split('.')[2] in ROS_TOOLS))
 
 
 def _imports(path: Path):
@@ -31,11 +55,35 @@ def test_the_lower_package_never_imports_the_upper_one():
     assert not bad, '\n'.join(bad)
 
 
+def test_every_module_sits_in_a_folder_of_the_layout():
+    loose = [m for m, p in _modules() if p.parent.parent == REPO and p.name not in ('__init__.py', 'executables.py')]
+    assert not loose, f'modules outside the layout: {loose}'
+    assert {_folder(m) for m, _ in _modules() if m.count('.') >= 2} <= set(ALLOWED) | {'auvms_control.tools'}
+
+
+def test_folders_import_only_downwards():
+    bad = []
+    for mod, path in _modules():
+        folder = _folder(mod)
+        if folder not in ALLOWED:
+            continue
+        for line, name in _imports(path):
+            dep = _folder(name)
+            if name.startswith('auvms_') and dep != folder and dep not in ALLOWED[folder]:
+                bad.append(f'{path.relative_to(REPO)}:{line} ({folder}) imports {name}')
+    assert not bad, '\n'.join(bad)
+
+
 def test_the_core_imports_no_rclpy():
+    assert len(CORE) > 30 and 'auvms_control.law.controller' in CORE and 'auvms_sim.plant.plant' in CORE
+    paths = dict(_modules())
     bad = []
     for mod in CORE:
-        path = REPO / (mod.replace('.', '/') + '.py')
-        bad += [f'{mod}:{line} imports {name}' for line, name in _imports(path) if name.split('.')[0] == 'rclpy']
+        path = paths[mod]
+        # the wire formats may fall back on rclpy's serializer (a foreign encapsulation), nothing else of rclpy
+        allowed = ('rclpy.serialization',) if _folder(mod) == 'auvms_sim.wire' else ()
+        bad += [f'{mod}:{line} imports {name}' for line, name in _imports(path)
+                if name.split('.')[0] == 'rclpy' and name not in allowed]
     assert not bad, '\n'.join(bad)
     # and at run time: the core loads in a process where rclpy cannot be imported at all
     code = ('import sys\nsys.modules["rclpy"] = None\n' + ''.join(f'import {m}\n' for m in CORE)

@@ -1,5 +1,5 @@
-"""The simulator's command rules and lockstep schedule (auvms_sim.lockstep), without processes."""
-from auvms_sim.lockstep import ACCEPTED, FUTURE, STALE, LockstepScheduler
+"""The simulator's command rules and lockstep schedule (auvms_sim.plant.lockstep), without processes."""
+from auvms_sim.plant.lockstep import ACCEPTED, FUTURE, STALE, LockstepScheduler
 
 P = 5_000_000  # ns: one control period
 

@@ -1,4 +1,4 @@
-"""Physics of the AUVMS model (auvms_sim.model) and refusal of bad parameters (auvms_sim.params).
+"""Physics of the AUVMS model (auvms_sim.model.planar) and refusal of bad parameters (auvms_sim.common.params).
 
 Every test asserts a figure; the figure reached on the reference machine is in the comment next to it.
 """
@@ -10,8 +10,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from auvms_sim.model import AUVMSModel
-from auvms_sim.params import ModelParams, ParamError, load_yaml, plant_params, resolve_config
+from auvms_sim.model.planar import AUVMSModel
+from auvms_sim.common.params import ModelParams, ParamError, load_yaml, plant_params, resolve_config
 
 RNG_SEED = 20150707
 

@@ -276,7 +276,7 @@ def _env(ros_env, peer, profile=None):
 
 
 def _node(spawn, hosts, side, name, env, **over):
-    from auvms_control.launch import node_argv
+    from auvms_control.tools.launch import node_argv
     return spawn(hosts.exec(side, *node_argv(name, str(CONFIG), NS, over)), name=name, env=env)
 
 
@@ -307,8 +307,8 @@ def _loop_latency(reader):
 ], ids=['loss-default', 'loss-fast_repair', 'delay'])
 def test_two_hosts_over_a_lossy_delayed_link(hosts, spawn, ros_env, tmp_path, dds, levels, loss_kept):
     """``loss_kept``: the loss up to which 1 cm is asserted (measured: see the module docstring)."""
-    from auvms_control.report import series_from_bag, task_error
-    from auvms_sim.bag import BagReader
+    from auvms_control.tools.report import series_from_bag, task_error
+    from auvms_sim.wire.bag import BagReader
 
     duration = SETTLE + HOLD * len(levels) + 0.5
     profile = None

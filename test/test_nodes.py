@@ -17,8 +17,8 @@ from pathlib import Path
 
 import pytest
 
-from auvms_control.launch import (ENTRY_POINTS, Launcher, node_argv, scenario_parameters, write_params_file)
-from auvms_control.rosenv import entry_point_argv, scaled, wait_for
+from auvms_control.tools.launch import (ENTRY_POINTS, Launcher, node_argv, scenario_parameters, write_params_file)
+from auvms_control.tools.rosenv import entry_point_argv, scaled, wait_for
 
 REPO = Path(__file__).resolve().parent.parent
 CONFIG = REPO / 'config' / 'auvms.yaml'
@@ -26,8 +26,8 @@ NS = '/auvms'
 
 
 def _period_ns():
-    from auvms_control.controller import controller_params
-    from auvms_sim.params import plant_params
+    from auvms_control.law.controller import controller_params
+    from auvms_sim.common.params import plant_params
     rate = controller_params(require_all=False).rate
     dt = plant_params().simulation.dt
     return int(round(1e9 / rate)), int(round(dt * 1e9))
@@ -512,7 +512,7 @@ def test_launcher_reports_a_dead_node_and_stops_the_others(ros_env, tmp_path):
 def test_launcher_refuses_a_bad_scenario_before_starting(tmp_path):
     bad = tmp_path / 'bad.yaml'
     bad.write_text(f'extends: {CONFIG}\nmotors:\n  max_torque: -3.0\n')
-    from auvms_sim.params import ParamError
+    from auvms_sim.common.params import ParamError
     with pytest.raises(ParamError, match=r'motors.max_torque: must be > 0'):
         Launcher(str(bad), log_dir=str(tmp_path / 'logs'))
 
@@ -528,9 +528,7 @@ def test_launch_file_names_existing_executables_and_parameter_files():
                     executables.add(ast.literal_eval(kw.value))
         if isinstance(node, ast.Constant) and isinstance(node.value, str) and node.value.endswith('.yaml'):
             files.add(node.value)
-    setup = ast.parse((REPO / 'setup.py').read_text())
-    nodes = next(ast.literal_eval(n.value) for n in setup.body if isinstance(n, ast.Assign)
-                 and any(getattr(t, 'id', None) == 'NODES' for t in n.targets))
+    from auvms_control.executables import NODES as nodes
     assert executables >= {'simulator', 'controller', 'trajectory'}
     assert executables <= set(nodes), executables - set(nodes)
     assert files and all((REPO / 'config' / f).is_file() for f in files), files
@@ -542,7 +540,7 @@ def test_observer_topics_at_their_own_periods(ros_env, tmp_path):
     """clock_period, pose_period, ground_truth_period (simulator) and observers_period (controller) thin out the
     topics only observers read, on the sim-time grid; the loop's own topics keep every period, and the run's final
     state comes on every topic."""
-    from auvms_sim.bag import BagReader
+    from auvms_sim.wire.bag import BagReader
     period, _ = _period_ns()
     every, duration = 0.1, 3.0
     bag = tmp_path / 'thin.mcap'
@@ -613,8 +611,8 @@ def test_launcher_realtime_priority_for_the_loop_only(ros_env, tmp_path):
 def test_launcher_records_the_command_convention_in_use(tmp_path):
     """The recorder's topic list follows the controller's command convention (the contract's types must be the
     publishers', or the recorder never matches them and the loop never starts)."""
-    from auvms_sim.topics import CONTRACT, for_interface
-    from auvms_sim.conversions import Interface
+    from auvms_sim.common.topics import CONTRACT, for_interface
+    from auvms_sim.wire.conversions import Interface
     assert set(for_interface(Interface())) == set(CONTRACT)
     cases = {'float64_per_thruster': {f'{NS}/cmd/thrusters/thruster_{i}': 'std_msgs/msg/Float64' for i in range(1, 5)},
              'wrench': {f'{NS}/cmd/wrench': 'geometry_msgs/msg/WrenchStamped'},

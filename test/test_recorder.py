@@ -14,7 +14,7 @@ import time
 
 import pytest
 
-from auvms_control.rosenv import scaled, wait_for
+from auvms_control.tools.rosenv import scaled, wait_for
 
 ROS_PREFIX = '/rec_test'
 # topic -> (type, publisher QoS as (reliability, durability, depth)); the latched one is published once.
@@ -31,7 +31,7 @@ LATCHED = (f'{ROS_PREFIX}/trajectory', 'trajectory_msgs/msg/MultiDOFJointTraject
 
 def make_message(type_name, i):
     """Message number i of a type: stamped with sec = i so that order and gaps can be read back."""
-    from auvms_sim.recorder_node import message_class
+    from auvms_sim.ros.recorder_node import message_class
     msg = message_class(type_name)()
     if hasattr(msg, 'header'):
         msg.header.stamp.sec = i
@@ -57,7 +57,7 @@ def publisher_main(argv):
     import rclpy.signals
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
-    from auvms_sim.recorder_node import message_class
+    from auvms_sim.ros.recorder_node import message_class
     parser = argparse.ArgumentParser()
     parser.add_argument('--count', type=int, default=400)
     parser.add_argument('--rate', type=float, default=200.0)
@@ -153,15 +153,15 @@ def start_publisher(spawn, count, rate=200.0, name='publisher', wait_for=None, g
 
 
 def start_recorder(spawn, output, *params, name='recorder'):
-    from auvms_control.rosenv import entry_point_argv
-    argv = entry_point_argv('auvms_sim.recorder_node:main', '--ros-args', '-p', f'output:={output}',
+    from auvms_control.tools.rosenv import entry_point_argv
+    argv = entry_point_argv('auvms_sim.ros.recorder_node:main', '--ros-args', '-p', f'output:={output}',
                             '-p', 'discovery_period:=0.2', *params, prog='recorder')
     return spawn(argv, name=name)
 
 
 def test_help_exits_without_ros():
-    from auvms_control.rosenv import entry_point_argv
-    out = subprocess.run(entry_point_argv('auvms_sim.recorder_node:main', '--help', prog='recorder'),
+    from auvms_control.tools.rosenv import entry_point_argv
+    out = subprocess.run(entry_point_argv('auvms_sim.ros.recorder_node:main', '--help', prog='recorder'),
                          capture_output=True, text=True, timeout=30, env={**os.environ, 'ROS_DOMAIN_ID': '0'})
     assert out.returncode == 0 and 'usage: recorder' in out.stdout and 'max_chunk_age' in out.stdout
 
@@ -174,7 +174,7 @@ def test_bad_parameter_is_refused_with_its_name(spawn, tmp_path):
 
 
 def test_records_every_message_and_finalizes_on_sigint(spawn, tmp_path):
-    from auvms_sim.bag import BagReader
+    from auvms_sim.wire.bag import BagReader
     n = 400  # per topic, at 200 Hz: 2 s
     out = tmp_path / 'rec.mcap'
     pub = start_publisher(spawn, n)  # the latched message is out before the recorder exists
@@ -228,7 +228,7 @@ def test_records_every_message_and_finalizes_on_sigint(spawn, tmp_path):
 
 
 def test_sigterm_finalizes_too(spawn, tmp_path):
-    from auvms_sim.bag import BagReader
+    from auvms_sim.wire.bag import BagReader
     out = tmp_path / 'term'  # a rosbag2 directory this time
     # The recorder first and on sim time: its discovery runs on wall time, so it finds the topics that appear
     # later although no /clock is published before it subscribes.
@@ -245,7 +245,7 @@ def test_sigterm_finalizes_too(spawn, tmp_path):
 
 
 def test_sigkill_leaves_complete_chunks_readable(spawn, tmp_path):
-    from auvms_sim.bag import BagError, BagReader, read_recoverable
+    from auvms_sim.wire.bag import BagError, BagReader, read_recoverable
     out = tmp_path / 'killed.mcap'
     chunk_size = 16 * 1024
     # Size bound only (the age bound is set out of reach): what is lost is the open chunk, < chunk_size bytes.
@@ -283,7 +283,7 @@ def test_sigkill_leaves_complete_chunks_readable(spawn, tmp_path):
 
 def test_sigkill_after_a_pause_loses_nothing(spawn, tmp_path):
     """The age bound: max_chunk_age after the last message the open chunk is on disk too."""
-    from auvms_sim.bag import read_recoverable
+    from auvms_sim.wire.bag import read_recoverable
     out = tmp_path / 'paused.mcap'
     pub = start_publisher(spawn, 200)
     rec = start_recorder(spawn, out, '-p', 'max_chunk_age:=0.3')
@@ -309,7 +309,7 @@ def test_listed_topics_are_recorded_from_the_first_message_and_drops_are_counted
     the publisher is matched. A recorder that is stopped (SIGSTOP, as if starved of CPU) while a shallow writer
     (depth 10) publishes a burst loses samples: the publication sequence numbers count each one, so recorded +
     dropped == published, on /diagnostics and in the summary."""
-    from auvms_sim.bag import BagReader
+    from auvms_sim.wire.bag import BagReader
     out = tmp_path / 'listed.mcap'
     topic, typ = f'{ROS_PREFIX}/odom', TOPICS[f'{ROS_PREFIX}/odom'][0]
     rec = start_recorder(spawn, out, '-p', f'topics:=["{topic}", "/diagnostics"]',
@@ -329,7 +329,7 @@ def test_listed_topics_are_recorded_from_the_first_message_and_drops_are_counted
         rec.popen.send_signal(signal.SIGCONT)
     _wait_line(pub, 'DONE', timeout=60)
     def diagnosed():  # a /diagnostics after the catch-up, in the bag (chunks reach the disk within 1 s)
-        from auvms_sim.bag import read_recoverable
+        from auvms_sim.wire.bag import read_recoverable
         try:
             r = read_recoverable(out)
             return any(int({kv.key: kv.value for kv in st.values}.get('dropped_samples', 0)) > 0

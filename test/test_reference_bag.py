@@ -4,7 +4,7 @@ import os
 
 import pytest
 
-from auvms_sim.bag import BagReader
+from auvms_sim.wire.bag import BagReader
 
 BAG = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), 'bags', 'reference',
                    'demo_4s.mcap')
@@ -31,7 +31,7 @@ def test_reference_bag_decodes_with_independent_readers():
 
 
 def test_reference_bag_metrics_are_the_documented_ones():
-    from auvms_control.report import metrics_from_series, series_from_bag
+    from auvms_control.tools.report import metrics_from_series, series_from_bag
     m = metrics_from_series(series_from_bag(BAG), settle_time=1.0)
     assert m['samples'] == SAMPLES
     for key, value in EXPECTED.items():
@@ -39,7 +39,7 @@ def test_reference_bag_metrics_are_the_documented_ones():
 
 
 def test_reference_bag_controller_replay_is_exact():
-    from auvms_control.controller_replay import replay_controller
+    from auvms_control.tools.controller_replay import replay_controller
     r = replay_controller(BAG)
     assert r['compared'] == SAMPLES and r['missing_commands'] == 0
     assert r['max_command_diff'] <= 1e-12

@@ -13,7 +13,7 @@ import time
 
 import pytest
 
-from auvms_control.rosenv import scaled
+from auvms_control.tools.rosenv import scaled
 
 pytestmark = pytest.mark.ros
 
@@ -27,7 +27,7 @@ def listener_main(argv):
     import rclpy.signals
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
-    from auvms_sim.recorder_node import message_class
+    from auvms_sim.ros.recorder_node import message_class
     out_path, specs = argv[0], argv[1:]
     stop = []
     signal.signal(signal.SIGINT, lambda *_: stop.append(1))
@@ -80,13 +80,13 @@ def received(path):
 
 
 def replay_argv(*args):
-    from auvms_control.rosenv import entry_point_argv
-    return entry_point_argv('auvms_sim.replay_node:main', *args, prog='replay')
+    from auvms_control.tools.rosenv import entry_point_argv
+    return entry_point_argv('auvms_sim.ros.replay_node:main', *args, prog='replay')
 
 
 def auvms_argv(*args):
-    from auvms_control.rosenv import entry_point_argv
-    return entry_point_argv('auvms_control.cli:main', *args, prog='auvms')
+    from auvms_control.tools.rosenv import entry_point_argv
+    return entry_point_argv('auvms_control.tools.cli:main', *args, prog='auvms')
 
 
 def write_bag(path, with_clock=True):
@@ -98,7 +98,7 @@ def write_bag(path, with_clock=True):
     from sensor_msgs.msg import JointState
     from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-    from auvms_sim.bag import BagWriter, qos_profile
+    from auvms_sim.wire.bag import BagWriter, qos_profile
     reliable = qos_profile()
     latched = qos_profile(durability='transient_local')
     times = [k * 50_000_000 for k in range(10)] + [1_500_000_000 + k * 50_000_000 for k in range(10)]
@@ -239,13 +239,13 @@ def test_loop_plays_again_until_sigint(spawn, tmp_path):
 
 def test_replays_a_bag_made_by_the_recorder(spawn, tmp_path):
     """The whole path: publisher -> recorder process -> bag -> replay process -> listener, same bytes."""
-    from auvms_control.rosenv import entry_point_argv
-    from auvms_sim.bag import BagReader
+    from auvms_control.tools.rosenv import entry_point_argv
+    from auvms_sim.wire.bag import BagReader
     publisher_script = os.path.join(os.path.dirname(__file__), 'test_recorder.py')
     bag = tmp_path / 'recorded.mcap'
     pub = spawn([sys.executable, publisher_script, 'publish', '--count', '100', '--rate', '100',
                  '--wait-for', '/rec_test/odom', '/rec_test/joint_states'], name='publisher')
-    rec = spawn(entry_point_argv('auvms_sim.recorder_node:main', '--ros-args', '-p', f'output:={bag}',
+    rec = spawn(entry_point_argv('auvms_sim.ros.recorder_node:main', '--ros-args', '-p', f'output:={bag}',
                                  '-p', 'discovery_period:=0.2', '-p', 'regex:=^/rec_test/(odom|joint_states)$',
                                  prog='recorder'), name='recorder')
     _wait_for(lambda: 'DONE' in pub.output()[0], 60, 'the publisher')
@@ -267,9 +267,9 @@ def test_replays_a_bag_made_by_the_recorder(spawn, tmp_path):
 
 
 def test_recover_plays_the_readable_part(spawn, tmp_path):
-    from auvms_sim.bag import read_recoverable
+    from auvms_sim.wire.bag import read_recoverable
     bag = tmp_path / 'whole.mcap'
-    from auvms_sim.bag import BagWriter, qos_profile
+    from auvms_sim.wire.bag import BagWriter, qos_profile
     from rclpy.serialization import serialize_message
     from sensor_msgs.msg import JointState
     with BagWriter(bag, chunk_size=600) as w:  # small chunks: a cut keeps some of them

@@ -18,8 +18,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from auvms_control import cli
-from auvms_control.cli import UserError
+from auvms_control.tools import cli
+from auvms_control.tools.cli import UserError
 
 REPO = Path(__file__).resolve().parent.parent
 NS = '/auvms'
@@ -33,7 +33,7 @@ SETTLE = 1.0  # s: the short run's figures after 1 s (evaluate's 10 s would leav
 def make_lockstep_bag(tmp_path_factory, domain_id):
     """(bag path, scenario parameter file of the run): the nodes in lockstep for DURATION s, recorded.
     Made once per session (the second caller gets the same files)."""
-    from auvms_control.launch import Launcher
+    from auvms_control.tools.launch import Launcher
     root = tmp_path_factory.getbasetemp() / 'lockstep_bag'
     bag, log_dir = root / 'run.mcap', root / 'logs'
     params = log_dir / 'params.yaml'
@@ -62,7 +62,7 @@ def lockstep_bag(tmp_path_factory, ros_domain_id):
 
 @pytest.fixture(scope='session')
 def series(lockstep_bag):
-    from auvms_control.report import series_from_bag
+    from auvms_control.tools.report import series_from_bag
     return series_from_bag(lockstep_bag[0])
 
 
@@ -105,7 +105,7 @@ def _by_stamp(msgs):
 
 
 def test_series_are_what_rosbags_reads_and_the_desired_state_is_the_controllers(series, lockstep_bag):
-    from auvms_control.trajectory import from_points
+    from auvms_control.trajectory.planner import from_points
     t_ns = series['t_ns']
     assert len(t_ns) == round(DURATION * 200) + 1 and t_ns[0] == 0  # 200 Hz from t = 0: nothing missed
     assert series['info']['complete'] and series['info']['uncovered_desired'] == 0
@@ -140,9 +140,9 @@ def test_series_are_what_rosbags_reads_and_the_desired_state_is_the_controllers(
 
 
 def test_report_writes_the_five_figures_and_the_metrics(lockstep_bag, series, tmp_path, capsys):
-    from auvms_control.evaluate import run_closed_loop
-    from auvms_control.report import FIGURES
-    from auvms_sim.bag import BagReader
+    from auvms_control.tools.evaluate import run_closed_loop
+    from auvms_control.tools.report import FIGURES
+    from auvms_sim.wire.bag import BagReader
     bag, params = lockstep_bag
     out = tmp_path / 'report'
     rc, stdout, err = _run_cli('report', bag, '--out', out, '--scenario', params, '--settle-time', SETTLE,
@@ -177,11 +177,11 @@ def test_report_writes_the_five_figures_and_the_metrics(lockstep_bag, series, tm
 def test_metrics_are_tracking_metrics_of_an_independent_series(lockstep_bag, series):
     """rosbags-decoded ground truth, commands and trajectory -> error and control norm -> tracking_metrics;
     the report's metrics_from_series on its own decoding gives the same figures."""
-    from auvms_control.controller import control_norm
-    from auvms_control.evaluate import tracking_metrics
-    from auvms_control.report import metrics_from_series
-    from auvms_sim.actuators import thruster_matrix
-    from auvms_sim.params import plant_params
+    from auvms_control.law.controller import control_norm
+    from auvms_control.tools.evaluate import tracking_metrics
+    from auvms_control.tools.report import metrics_from_series
+    from auvms_sim.model.actuators import thruster_matrix
+    from auvms_sim.common.params import plant_params
     bag, params = lockstep_bag
     raw = _rosbags_read(bag)
     gt, thr, jt = (_by_stamp(raw[k]) for k in ('ground_truth/end_effector/pose', 'cmd/thrusters',
@@ -206,12 +206,12 @@ def test_lumped_disturbance_from_a_bag_matches_the_exact_one():
     """The report's tau_dis (central differences of the true task velocity at the control stamps) against the
     exact one auvms evaluate uses (the plant's acceleration with its actual actuator forces) on a closed-loop
     run without ROS."""
-    from auvms_control.controller import TaskSpaceController, controller_params
-    from auvms_control.report import lumped_disturbance
-    from auvms_control.trajectory import Trajectory, trajectory_params
-    from auvms_sim.model import AUVMSModel
-    from auvms_sim.params import plant_params
-    from auvms_sim.plant import Plant
+    from auvms_control.law.controller import TaskSpaceController, controller_params
+    from auvms_control.tools.report import lumped_disturbance
+    from auvms_control.trajectory.planner import Trajectory, trajectory_params
+    from auvms_sim.model.planar import AUVMSModel
+    from auvms_sim.common.params import plant_params
+    from auvms_sim.plant.plant import Plant
     pp, cp, tp = plant_params(), controller_params(), trajectory_params()
     plant = Plant(pp)
     meas = plant.reset(seed=1)
@@ -249,7 +249,7 @@ def test_lumped_disturbance_from_a_bag_matches_the_exact_one():
 
 def test_truncated_bag_gives_a_clear_error_and_a_report_of_its_readable_part(lockstep_bag, series, tmp_path,
                                                                            capsys):
-    from auvms_control.report import FIGURES, series_from_bag
+    from auvms_control.tools.report import FIGURES, series_from_bag
     bag, params = lockstep_bag
     cut = _truncated_copy(bag, tmp_path / 'cut.mcap', 0.5)
     out = tmp_path / 'cut_report'
@@ -278,7 +278,7 @@ def test_truncated_bag_gives_a_clear_error_and_a_report_of_its_readable_part(loc
 
 
 def test_user_errors_are_one_line(tmp_path, capsys, lockstep_bag):
-    from auvms_sim.bag import BagReader, BagWriter
+    from auvms_sim.wire.bag import BagReader, BagWriter
     rc, _, err = _run_cli('report', tmp_path / 'nope.mcap', capsys=capsys)
     assert rc == 2 and err.strip() == f'auvms report: error: {tmp_path / "nope.mcap"}: no such bag file'
     (tmp_path / 'text.mcap').write_text('not a bag\n')
@@ -301,7 +301,7 @@ def test_user_errors_are_one_line(tmp_path, capsys, lockstep_bag):
 
 
 def test_topics_are_matched_by_suffix_under_one_namespace():
-    from auvms_control.report import TOPICS, match_topics
+    from auvms_control.tools.report import TOPICS, match_topics
     ours = {f'/auvms/{rel}': typ for rel, typ in TOPICS.values() if not rel.startswith('/')}
     found = match_topics({**ours, '/clock': 'rosgraph_msgs/msg/Clock'})
     assert found['odom'] == '/auvms/odom' and found['gt_odom'] == '/auvms/ground_truth/odom'
@@ -318,7 +318,7 @@ def test_topics_are_matched_by_suffix_under_one_namespace():
 
 
 def test_default_output_is_next_to_the_bag(tmp_path):
-    from auvms_control.report import default_out_dir
+    from auvms_control.tools.report import default_out_dir
     assert default_out_dir(str(tmp_path / 'bags' / 'run.mcap')) == str(tmp_path / 'bags' / 'run_report')
     (tmp_path / 'dirbag').mkdir()
     assert default_out_dir(str(tmp_path / 'dirbag')) == str(tmp_path / 'dirbag' / 'report')
@@ -330,8 +330,8 @@ def test_desired_state_is_the_same_from_any_covering_message():
     holds the latest message, which always reaches a horizon ahead), holds the first point before the first
     message when that starts at rest (the planned start), and gives None past the last one, and before a first
     message that starts mid-motion (the bag lacks the earlier ones: nothing is filled in that was not recorded)."""
-    from auvms_control.report import _Desired
-    from auvms_control.trajectory import Plan, Trajectory, from_points, trajectory_params
+    from auvms_control.tools.report import _Desired
+    from auvms_control.trajectory.planner import Plan, Trajectory, from_points, trajectory_params
     tp = trajectory_params()
     plan = Plan(0, Trajectory(tp, np.array([0.8, 0.05])))
     dt_ns, horizon_ns = round(tp.horizon_dt * 1e9), round(tp.horizon * 1e9)

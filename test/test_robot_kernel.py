@@ -1,4 +1,4 @@
-"""The compiled kernel (auvms_sim.robot.kernel) against the reference (auvms_sim.robot.dynamics), both robots.
+"""The compiled kernel (auvms_sim.model.kernel) against the reference (auvms_sim.model.dynamics), both robots.
 
 Figures on the reference machine in the comments.
 """
@@ -8,10 +8,10 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from auvms_sim.params import config_dir, plant_params
-from auvms_sim.robot import dynamics as D
-from auvms_sim.robot import kernel as Kn
-from auvms_sim.robot.description import description_from_planar_params, load_description
+from auvms_sim.common.params import config_dir, plant_params
+from auvms_sim.model import dynamics as D
+from auvms_sim.model import kernel as Kn
+from auvms_sim.model.description import description_from_planar_params, load_description
 
 CFG = config_dir()
 

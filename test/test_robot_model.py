@@ -1,4 +1,4 @@
-"""The general vehicle-manipulator model (auvms_sim.robot): description, planar cross-check, 6-DOF invariants.
+"""The general vehicle-manipulator model (auvms_sim.model): description, planar cross-check, 6-DOF invariants.
 
 Every test asserts a figure; the figure reached on the reference machine is in the comment next to it.
 Long runs use the compiled kernel (test_robot_kernel checks it against the reference term by term and step by
@@ -13,11 +13,11 @@ import pinocchio as pin
 import pytest
 import yaml
 
-from auvms_sim.model import AUVMSModel
-from auvms_sim.params import ParamError, config_dir, plant_params
-from auvms_sim.robot import dynamics as D
-from auvms_sim.robot import kernel as Kn
-from auvms_sim.robot.description import (description_from_dict, description_from_planar_params,
+from auvms_sim.model.planar import AUVMSModel
+from auvms_sim.common.params import ParamError, config_dir, plant_params
+from auvms_sim.model import dynamics as D
+from auvms_sim.model import kernel as Kn
+from auvms_sim.model.description import (description_from_dict, description_from_planar_params,
                                          load_description)
 
 CFG = config_dir()
@@ -157,7 +157,7 @@ def test_planar_root_matches_auvms_model_term_by_term():
 
 
 def test_planar_inputs_match_auvms_model():
-    from auvms_sim.actuators import thruster_matrix
+    from auvms_sim.model.actuators import thruster_matrix
     ref, m, pp = planar_pair()
     d = m.createData()
     rng = np.random.default_rng(1)

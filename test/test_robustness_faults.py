@@ -94,9 +94,9 @@ def test_controller_zeroes_its_output_when_state_stops_and_resumes(spawn):
     from sensor_msgs.msg import JointState
     from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-    from auvms_sim import conversions as cv
-    from auvms_sim.model import AUVMSModel
-    from auvms_sim.params import plant_params
+    from auvms_sim.wire import conversions as cv
+    from auvms_sim.model.planar import AUVMSModel
+    from auvms_sim.common.params import plant_params
 
     state_timeout = 0.5
     ctrl = node_proc(spawn, 'controller', overrides={'state_timeout': state_timeout, 'diagnostics_period': 0.2})
@@ -168,8 +168,8 @@ def _gt_stamps(reader, topic):
 
 
 def test_controller_killed_and_restarted_mid_run_recovers(spawn, tmp_path):
-    from auvms_control.report import series_from_bag, task_error
-    from auvms_sim.bag import BagReader, read_recoverable
+    from auvms_control.tools.report import series_from_bag, task_error
+    from auvms_sim.wire.bag import BagReader, read_recoverable
 
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import JointState

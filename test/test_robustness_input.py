@@ -145,7 +145,7 @@ def test_simulator_refuses_or_clamps_bad_commands(spawn):
 # --- controller: odom, joint_states, trajectory --------------------------------------------------------------
 
 def _state_msgs(stamp_ns, q, nu, qd_arm):
-    from auvms_sim import conversions as cv
+    from auvms_sim.wire import conversions as cv
     t = stamp_ns / SEC
     odom = cv.odometry_msg(t, q, nu)
     js = cv.arm_state_msg(t, q, [0.0, 0.0, 0.0, *qd_arm], [0.0, 0.0])
@@ -160,8 +160,8 @@ def test_controller_refuses_bad_states_and_trajectories(spawn):
     from sensor_msgs.msg import JointState
     from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-    from auvms_sim.model import AUVMSModel
-    from auvms_sim.params import plant_params
+    from auvms_sim.model.planar import AUVMSModel
+    from auvms_sim.common.params import plant_params
 
     # state_timeout out of reach: this test is about bad messages, not a stopped state (test_robustness_faults).
     ctrl = node_proc(spawn, 'controller', overrides={'state_timeout': 60.0, 'diagnostics_period': 0.2})
@@ -298,8 +298,7 @@ def test_trajectory_ignores_bad_start_poses(spawn):
     from rosgraph_msgs.msg import Clock
     from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-    from auvms_sim import conversions as cv
-
+    from auvms_sim.wire import conversions as cv
     traj = node_proc(spawn, 'trajectory', overrides={'trajectory.start_from_state': True})
     probe = Probe()
     try:
@@ -337,7 +336,7 @@ def test_trajectory_ignores_bad_start_poses(spawn):
         d = wait_diagnostics(probe, diag, 'trajectory', lambda d: d['started'] == 'True')
         assert d['bad_pose_messages'] == str(len(bad)) and d['start_time_s'] == f'{good_t / SEC:.9f}'
         # The circle starts at the valid pose: the desired point at the start time is it.
-        from auvms_control.trajectory import sampler_from_msg
+        from auvms_control.trajectory.planner import sampler_from_msg
         s = sampler_from_msg(out[-1][1])
         assert all(all_finite(sampler_from_msg(m).pos) for _, m in out)
         first = sampler_from_msg(out[0][1])

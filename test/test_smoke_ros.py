@@ -1,5 +1,5 @@
 """Smoke test of the ROS plumbing: two real rclpy nodes in separate processes pass messages on this run's
-own domain, and the process helper (auvms_control.rosenv) that the launcher and the tests share."""
+own domain, and the process helper (auvms_control.tools.rosenv) that the launcher and the tests share."""
 import json
 import os
 import signal
@@ -8,7 +8,7 @@ import uuid
 
 import pytest
 
-from auvms_control.rosenv import (NodeProcess, scaled, entry_point_argv, ros_environment, start_node,
+from auvms_control.tools.rosenv import (NodeProcess, scaled, entry_point_argv, ros_environment, start_node,
                                   wait_for)
 
 TALKER = r'''
@@ -85,7 +85,7 @@ def test_message_passes_between_two_node_processes(spawn, ros_domain_id):
 
 
 def test_ros_environment_forces_localhost_and_domain():
-    from auvms_control.rosenv import dds_profile
+    from auvms_control.tools.rosenv import dds_profile
     env = ros_environment({'PATH': '/bin'}, domain_id=42)
     profile = dds_profile()
     assert profile and profile.endswith('fastdds.xml') and os.path.isfile(profile)
@@ -165,7 +165,7 @@ def test_stop_ends_the_whole_process_group(tmp_path):
 
 
 def test_start_node_runs_an_entry_point_with_the_ros_environment(tmp_path):
-    proc = start_node('auvms_control.cli:main', '--help', env={'PATH': os.environ['PATH']}, domain_id=5,
+    proc = start_node('auvms_control.tools.cli:main', '--help', env={'PATH': os.environ['PATH']}, domain_id=5,
                       stdout=tmp_path / 'help.out', stderr=tmp_path / 'help.err')
     assert proc.wait(timeout=60) == 0, proc.output()[1]
     assert proc.output()[0].startswith('usage: auvms')

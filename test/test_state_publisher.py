@@ -1,7 +1,7 @@
-"""config/auvms_planar.urdf against the model, and the state_publisher node (auvms_sim/state_publisher_node.py).
+"""config/auvms_planar.urdf against the model, and the state_publisher node (auvms_sim/ros/state_publisher_node.py).
 
 Without ROS: the URDF built by Pinocchio (planar base) has the masses, inertias, mass matrix and end-effector
-position of auvms_sim.model.AUVMSModel for the numbers of config/auvms.yaml; the node's numpy kinematics from the
+position of auvms_sim.model.planar.AUVMSModel for the numbers of config/auvms.yaml; the node's numpy kinematics from the
 URDF agree too; bad URDFs are refused naming the parameter.
 
 As a process (ros): robot_description for a late subscriber (transient local), the end effector's fixed joint on
@@ -16,15 +16,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from auvms_control.rosenv import entry_point_argv, wait_for
-from auvms_sim.model import AUVMSModel
-from auvms_sim.params import ParamError, plant_params
-from auvms_sim.state_publisher_node import (StatePublisherParams, build_config, default_urdf_path, parse_urdf,
+from auvms_control.tools.rosenv import entry_point_argv, wait_for
+from auvms_sim.model.planar import AUVMSModel
+from auvms_sim.common.params import ParamError, plant_params
+from auvms_sim.ros.state_publisher_node import (StatePublisherParams, build_config, default_urdf_path, parse_urdf,
                                             read_description)
 
 REPO = Path(__file__).resolve().parent.parent
 URDF = REPO / 'config' / 'auvms_planar.urdf'
-ENTRY = 'auvms_sim.state_publisher_node:main'
+ENTRY = 'auvms_sim.ros.state_publisher_node:main'
 NS = '/auvms'
 SEC = 1_000_000_000
 # A few configurations q = [x, y, psi, theta1, theta2]: the start posture, yaw and joints of both signs, large.
@@ -334,7 +334,7 @@ def test_foxglove_layout_names_the_runs_topics():
     import json
     from pathlib import Path
 
-    from auvms_sim.topics import CONTRACT, full_name
+    from auvms_sim.common.topics import CONTRACT, full_name
     layout = json.loads((Path(__file__).resolve().parent.parent / 'docs' / 'foxglove_layout.json').read_text())
     names = {full_name(t.name, '/auvms') for t in CONTRACT}
     cfg = layout['configById']

@@ -1,4 +1,4 @@
-"""The trajectory planner core (auvms_control/trajectory.py) and the real `trajectory` node over ROS."""
+"""The trajectory planner core (auvms_control/trajectory/planner.py) and the real `trajectory` node over ROS."""
 import dataclasses
 import math
 import os
@@ -7,10 +7,10 @@ import uuid
 import numpy as np
 import pytest
 
-from auvms_control.rosenv import entry_point_argv, wait_for
-from auvms_control.trajectory import (NS, Plan, Trajectory, TrajectoryParams, from_points, sampler_from_msg,
+from auvms_control.tools.rosenv import entry_point_argv, wait_for
+from auvms_control.trajectory.planner import (NS, Plan, Trajectory, TrajectoryParams, from_points, sampler_from_msg,
                                       trajectory_params)
-from auvms_sim.params import ParamError, config_dir
+from auvms_sim.common.params import ParamError, config_dir
 
 MU0 = np.array([0.8127, 0.0565])  # about where the shipped initial state puts the end effector
 
@@ -305,7 +305,8 @@ def _trajectory_msg(frame_id, names, points, stamp=(12, 345)):
 def _parse_both(msg):
     """(points_from_msg, points_from_cdr of its serialization): each the arrays or the ValueError's type."""
     from rclpy.serialization import serialize_message
-    from auvms_control.trajectory import points_from_cdr, points_from_msg
+    from auvms_sim.wire.cdr import points_from_cdr
+    from auvms_sim.wire.conversions import points_from_msg
     out = []
     for parse, arg in ((points_from_msg, msg), (points_from_cdr, serialize_message(msg))):
         try:
@@ -344,7 +345,7 @@ def test_points_from_cdr_reads_what_rclpy_deserializes():
 
 def test_points_from_cdr_refuses_truncated_or_foreign_bytes():
     from rclpy.serialization import serialize_message
-    from auvms_control.trajectory import sampler_from_cdr
+    from auvms_control.trajectory.planner import sampler_from_cdr
     pts = [(k * 50_000_000, [(0.1 * k, 0.2, 0.0)], [(1.0, 0.0, 0.0)], [(0.0, 0.5, 0.0)]) for k in range(4)]
     data = serialize_message(_trajectory_msg('world', ['end_effector'], pts))
     assert sampler_from_cdr(data).pos[3].tolist() == pytest.approx([0.3, 0.2])
@@ -419,7 +420,7 @@ def test_sample_matches_sample_many():
 
 # --- the node over ROS --------------------------------------------------------------------------------------
 
-NODE = 'auvms_control.trajectory_node:main'
+NODE = 'auvms_control.ros.trajectory_node:main'
 CONFIG = os.path.join(config_dir(), 'auvms.yaml')
 
 

@@ -8,14 +8,14 @@
 Nothing here is typed by hand: every name, default and meaning comes from the code, from the same tables the nodes
 declare their ROS parameters from and print with ``--help``:
 
-* simulator: ``auvms_sim.simulator_node.all_defaults()`` / ``all_docs()`` (its own ``SimulatorNodeParams``,
-  ``controller.rate``, the interface keys of ``auvms_sim.conversions``, the plant sections of ``PlantParams``);
-* controller: ``auvms_control.controller_node.all_defaults()`` / ``all_docs()`` (``ControllerNodeParams``,
+* simulator: ``auvms_sim.ros.simulator_node.all_defaults()`` / ``all_docs()`` (its own ``SimulatorNodeParams``,
+  ``controller.rate``, the interface keys of ``auvms_sim.wire.conversions``, the plant sections of ``PlantParams``);
+* controller: ``auvms_control.ros.controller_node.all_defaults()`` / ``all_docs()`` (``ControllerNodeParams``,
   ``controller.*`` = ``ControllerParams``, the interface keys, the plant sections);
-* trajectory: ``TrajectoryParams`` under ``trajectory.`` (``auvms_sim.nodeutil.defaults_of`` / ``field_docs``);
+* trajectory: ``TrajectoryParams`` under ``trajectory.`` (``auvms_sim.ros.nodeutil.defaults_of`` / ``field_docs``);
 * state_publisher: ``StatePublisherParams``;
 * recorder: the fields of ``RecorderConfig`` (defaults) and its ``PARAMS_HELP`` text (meanings);
-* replay: the options of its argument parser (``auvms_sim.replay_node.add_arguments``).
+* replay: the options of its argument parser (``auvms_sim.ros.replay_node.add_arguments``).
 
 Whether a parameter may change while the node runs comes from the nodes' own refusal rules (``frozen_reason``
 of the simulator and the controller, ``START_KEYS`` of the trajectory node); the column ``config/auvms.yaml``
@@ -74,7 +74,7 @@ def table(header, rows) -> list[str]:
 
 def portable(v):
     """Paths under the shipped config directory written relative to the repository (``config/...``)."""
-    from auvms_sim.params import config_dir
+    from auvms_sim.common.params import config_dir
     base = os.path.join(config_dir(), '')
     if isinstance(v, str) and v.startswith(base):
         return 'config/' + v[len(base):]
@@ -90,7 +90,7 @@ def class_doc(cls) -> str:
 
 def sections(cls, prefix: str = '') -> dict:
     """{dotted prefix of a leaf group: its dataclass} for ``cls`` and every dataclass nested in it."""
-    from auvms_sim.params import _TYPES
+    from auvms_sim.common.params import _TYPES
     out = {prefix: cls}
     for f in dataclasses.fields(cls):
         sub = f.type if not isinstance(f.type, str) else _TYPES.get(f.type)
@@ -105,8 +105,8 @@ def group_of(key: str) -> str:
 
 def shipped_values() -> dict:
     """The flat values of config/auvms.yaml (the scenario every tool and the launcher default to)."""
-    from auvms_sim.nodeutil import _ros_value
-    from auvms_sim.params import flatten, load_yaml
+    from auvms_sim.ros.nodeutil import _ros_value
+    from auvms_sim.common.params import flatten, load_yaml
     return {k: _ros_value(v) for k, v in flatten(load_yaml('auvms.yaml')).items()}
 
 
@@ -138,7 +138,7 @@ def header(shipped: bool, runtime: bool):
 
 def recorder_docs() -> dict:
     """{parameter: meaning} from the recorder's PARAMS_HELP ('  name   text', continuation lines indented)."""
-    from auvms_sim.recorder_node import PARAMS_HELP
+    from auvms_sim.ros.recorder_node import PARAMS_HELP
     docs, name = {}, None
     for line in PARAMS_HELP.splitlines():
         m = re.match(r'^  (\w+)\s{2,}(\S.*)$', line)
@@ -154,7 +154,7 @@ def recorder_docs() -> dict:
 
 
 def replay_rows() -> list:
-    from auvms_sim.replay_node import add_arguments
+    from auvms_sim.ros.replay_node import add_arguments
     parser = argparse.ArgumentParser(prog='replay', add_help=False)
     add_arguments(parser)
     rows = []
@@ -168,13 +168,16 @@ def replay_rows() -> list:
 
 
 def build() -> str:
-    from auvms_control import controller_node, trajectory_node
-    from auvms_control.controller import ControllerParams
-    from auvms_control.trajectory import TrajectoryParams
-    from auvms_sim import conversions as cv
-    from auvms_sim import recorder_node, simulator_node, state_publisher_node
-    from auvms_sim.nodeutil import defaults_of, field_docs
-    from auvms_sim.params import PLANT_SECTIONS, PlantParams
+    from auvms_control.ros import controller_node
+    from auvms_control.ros import trajectory_node
+    from auvms_control.law.controller import ControllerParams
+    from auvms_control.trajectory.planner import TrajectoryParams
+    from auvms_sim.wire import conversions as cv
+    from auvms_sim.ros import recorder_node
+    from auvms_sim.ros import simulator_node
+    from auvms_sim.ros import state_publisher_node
+    from auvms_sim.ros.nodeutil import defaults_of, field_docs
+    from auvms_sim.common.params import PLANT_SECTIONS, PlantParams
 
     shipped = shipped_values()
     sim_d, sim_doc = simulator_node.all_defaults(), simulator_node.all_docs()
@@ -214,7 +217,7 @@ def build() -> str:
         '`.venv/bin/python tools/param_docs.py` after changing a parameter. -->',
         '',
         'Every constant of a run is a ROS 2 parameter. The nodes declare them from typed dataclasses '
-        '(`auvms_sim/params.py` `_f`/`_i`/`_b`/`_s`/`_v` fields: kind, bound, meaning) with dotted names '
+        '(`auvms_sim/common/params.py` `_f`/`_i`/`_b`/`_s`/`_v` fields: kind, bound, meaning) with dotted names '
         '(`model.vehicle.mass`); a ROS 2 parameter file such as `config/auvms.yaml` '
         '(`/**: ros__parameters: {...}`) sets them with `--ros-args --params-file FILE`, one value with '
         '`-p NAME:=VALUE`, and the launcher passes `-p NODE:NAME:=VALUE` on to one node. Each value is checked by '
@@ -248,7 +251,7 @@ def build() -> str:
         '## simulator',
         '',
         'Its own parameters (`SimulatorNodeParams`, top-level names) and `controller.rate` (the simulator '
-        'advances one control period per command pair; its default is `auvms_sim.params.DEFAULT_CONTROL_RATE`, '
+        'advances one control period per command pair; its default is `auvms_sim.common.params.DEFAULT_CONTROL_RATE`, '
         'the same as the controller\'s). It declares the interface and plant tables below too.',
         '',
     ]
@@ -271,14 +274,14 @@ def build() -> str:
             'the active mode switches to a new trajectory from the current desired point (C2 blend).', '']
     out += table(header(True, True), rows_for(list(trj_d), trj_d, trj_doc, shipped, trj_runtime))
     out += ['', '## state_publisher', '',
-            'robot_state_publisher\'s job for the AUVMS (`auvms_sim/state_publisher_node.py`). Not in '
+            'robot_state_publisher\'s job for the AUVMS (`auvms_sim/ros/state_publisher_node.py`). Not in '
             'config/auvms.yaml; ' + ('every parameter is read at start only.' if all(
                 state_publisher_node._frozen(k) for k in sp_d) else 'see the node for run-time changes.'), '']
     out += table(header(False, False), rows_for(list(sp_d), sp_d, sp_doc, None))
     out += ['', '## recorder', '',
-            'The MCAP recorder (`auvms_sim/recorder_node.py`; the bag format: docs/wire_formats.md). Not in '
+            'The MCAP recorder (`auvms_sim/ros/recorder_node.py`; the bag format: docs/wire_formats.md). Not in '
             'config/auvms.yaml; the launcher, `auvms demo` and `auvms bench` set `topics`, `types` and '
-            '`transient_local` from the topic contract (`auvms_sim.topics.recorder_parameters`). Every '
+            '`transient_local` from the topic contract (`auvms_sim.common.topics.recorder_parameters`). Every '
             'parameter is read at start only. An empty `output` means `bags/auvms_<YYYYmmdd_HHMMSS>.mcap`.', '']
     out += table(header(False, False), rows_for(list(rec_d), rec_d, rec_doc, None))
     out += ['', '## replay (command line)', '',
@@ -289,7 +292,7 @@ def build() -> str:
         return all(simulator_node.frozen_reason(k) and controller_node.frozen_reason(k) for k in keys)
 
     out += ['', '## Interface (simulator and controller)', '',
-            'Names, frames and command conventions of the topics the two exchange (`auvms_sim.conversions.'
+            'Names, frames and command conventions of the topics the two exchange (`auvms_sim.wire.conversions.'
             'Interface`): the same top-level keys configure both ends alike. '
             + ('All are start only in both nodes (the topics are made with them). ' if both_start_only(iface)
                else '') + 'Which values suit which robot stack: docs/integration.md.', '']

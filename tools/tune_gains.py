@@ -35,7 +35,7 @@ import yaml
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 from auvms_control import benchmark as bm  # noqa: E402
-from auvms_control.controller import ControllerParams  # noqa: E402
+from auvms_control.law.controller import ControllerParams  # noqa: E402
 
 STAGE1, STAGE2 = 16, 8            # evaluations per variant (stage 1 includes the config values)
 WIDE, NARROW = 4.0, 1.5           # multiplier ranges: log-uniform in [1/x, x]

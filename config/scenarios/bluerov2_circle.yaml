@@ -1,7 +1,7 @@
 # Issue 12: the BlueROV2 Heavy + arm holding depth and attitude while its end effector draws a 0.3 m circle in
 # 30 s in the horizontal plane (the planar circle's 2 s smooth start and stop), under a 0.2 m/s current, a
 # constant disturbance, 20 % model error, sensor noise, thruster and motor lag.
-# Read by auvms_control.general.loop (python -m auvms_control.general.loop --scenario <this file>); every key
+# Read by auvms_control.tools.general_loop (python -m auvms_control.tools.general_loop --scenario <this file>); every key
 # here replaces the same key of loop.DEFAULT_SCENARIO (which holds these numbers). Not a ROS parameter file (the
 # nodes do not run the general model yet: docs/robot_model.md, "The law in any dimension").
 robot: ../bluerov2_heavy_arm.yaml       # the robot YAML (URDF + hydrodynamics, thrusters, motors, sensors)
@@ -23,7 +23,7 @@ simulation:
   duration: 30.0                        # s
   backend: fast                         # the law's model terms: fast (kernel) | reference (Pinocchio + NumPy)
 
-trajectory:                             # auvms_control.trajectory.TrajectoryParams, in the horizontal plane
+trajectory:                             # auvms_control.trajectory.planner.TrajectoryParams, in the horizontal plane
   mode: circle
   radius: 0.3                           # m
   period: 30.0                          # s per lap, ramps included
@@ -32,7 +32,7 @@ trajectory:                             # auvms_control.trajectory.TrajectoryPar
   laps: 1.0
   smooth_time: 2.0                      # s
 
-controller:                             # auvms_control.general.law.LawParams
+controller:                             # auvms_control.law.general.law.LawParams
   variant: paper_nullspace              # pid | paper_no_estimator | paper | paper_nullspace
   rate: 200.0                           # Hz
   model_scale: 0.8                      # every inertial and hydrodynamic parameter of the controller's model

@@ -1,0 +1,14 @@
+"""The task-space law in any dimension (issue 12), beside the planar law of ``auvms_control.law.controller``.
+
+Built on the URDF-driven model of ``auvms_sim.model`` (docs/robot_model.md, "The law in any dimension"):
+
+* ``task``: the controller's model (the same URDF + YAML, every inertial and hydrodynamic parameter scaled) and
+  the task-space terms mu, J, J_dot v, M_mu, N_mu, J_bar, dM_mu/dt at (q, v), for mu = the end-effector
+  position (2-D on a planar root, 3-D otherwise);
+* ``estimator``: the corrected uncertainty estimator of ``auvms_control.law.estimator`` in m dimensions;
+* ``allocation``: a 6-DOF body wrench to N thrusters with asymmetric limits and a pinned re-solve;
+* ``law``: the paper's four variants (pid, paper_no_estimator, paper, paper_nullspace) on any of these robots;
+* ``loop``: the offline closed loop on the compiled plant (``python -m auvms_control.tools.general_loop``).
+
+No rclpy here.
+"""

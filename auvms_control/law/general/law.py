@@ -1,0 +1,396 @@
+"""The paper's task-space law (Londhe et al. 2015, eq. 10-11, corrected estimator) in any dimension.
+
+``auvms_control.law.controller.TaskSpaceController`` written for an m-dimensional task on any robot of
+``auvms_sim.model`` (a planar root with m = 2, or a free-flying vehicle with m = 3), same blocks, same order:
+
+* comparator: e = mu_d - mu, e_dot, int(e) dt (clamped to +-integral_limit, not grown while saturated);
+* estimator (``estimator.Estimator``): advanced over the held output, then tau_dis_hat = eta + Ko M_mu mu_dot;
+* chi = e_dot + 2 Gamma e + Gamma^2 int(e);
+* law: ``pid``: tau_ct = Kp e + Ki int(e) + Kd e_dot; otherwise
+  tau_ct = M_mu (mu_ddot_d + 2 Gamma e_dot + Gamma^2 e + Kc chi) - tau_dis_hat + N_mu   (eq. 10; no estimate in
+  ``paper_no_estimator``);
+* tau = J^T tau_ct, and with the null-space term (``paper_nullspace``, or ``nullspace: true``)
+  tau += (I - J^T J_bar^T) (M a_0 + n), a_0 = a_ref + K0 dq + D0 (v_ref - v) + I0 int(dq) dt, dq the error
+  from the reference configuration q_ref (below) on the tangent space;
+* actuators: the vehicle's generalized force tau[:root] -> body wrench w (the least-norm solution of
+  J_v,root^T w = tau_root; on the free flyer w = tau_root, on the planar root [R^T tau_xy, 0, 0, 0, tau_psi])
+  -> thrusters (``allocation.WrenchAllocation``: asymmetric limits, pinned re-solve); joint torques clipped.
+  tau_applied = J_v^T B f + tau_j, and the estimator is fed tau_ct_applied = J_bar^T tau_applied.
+
+Reference configuration (what the null space holds), so that J q_ref ~ mu_d and the projection keeps a_0:
+
+* planar root: q_ref = [mu_d - r(heading, posture), heading, posture] (the planar law's, exactly; heading wrapped);
+* free flyer: the attitude R_ref = Rz(heading) Ry(pitch_ref) Rx(roll_ref) (heading at ``reset``, roll and pitch
+  from ``attitude``, default level), the arm ``posture``, and the vehicle position p_ref = mu_d - R_ref r_b with
+  r_b the end effector in the vehicle frame at that posture: depth is held because mu_d's z is. The errors are
+  in the body frame, dq = [R^T (p_ref - p), log3(R^T R_ref), posture - q_arm], v_ref = [R^T mu_dot_d, 0, 0],
+  a_ref = [R^T mu_ddot_d - omega x v_lin, 0, 0] (the body-frame acceleration that gives p_ddot = mu_ddot_d).
+
+No rclpy. The planar cross-check (test_general_law) compares this with ``TaskSpaceController`` output by output.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+
+from auvms_sim.common.params import ParamError
+from auvms_sim.model import dynamics as D
+from auvms_sim.model.description import RobotDescription
+
+from auvms_control.law.general.allocation import WrenchAllocation
+from auvms_control.law.general.estimator import FORMS, Estimator
+from auvms_control.law.general.task import TaskModel, controller_model
+
+VARIANTS = ('pid', 'paper_no_estimator', 'paper', 'paper_nullspace')   # controller.PAPER_VARIANTS
+ESTIMATOR_VARIANTS = ('paper', 'paper_nullspace')
+GAIN_KEYS = ('gamma', 'kc', 'ko', 'pid_kp', 'pid_ki', 'pid_kd')
+
+
+@dataclass
+class LawParams:
+    """The law's settings (section ``controller:`` of a general scenario). Task gains: a number, m numbers
+    (diagonal) or m*m (row-major), symmetric positive definite. Null-space gains: nv numbers, or a mapping
+    {position, attitude, joints} (free flyer; planar: position = x, y, attitude = psi) of numbers."""
+    variant: str = 'paper_nullspace'
+    rate: float = 200.0
+    model_scale: float = 0.8
+    gamma: object = 2.0
+    kc: object = 3.0
+    ko: object = 40.0
+    pid_kp: object = 400.0
+    pid_ki: object = 400.0
+    pid_kd: object = 100.0
+    integral_limit: float = 0.05
+    estimator: str = 'corrected'
+    estimate_limit: float = 500.0
+    initial_estimate: float = 5.0
+    nullspace: bool = False
+    posture: object = None            # rad, n joints (default: the configuration at reset)
+    attitude: object = (0.0, 0.0)     # rad, roll and pitch held (free flyer)
+    nullspace_stiffness: object = 2.0
+    nullspace_damping: object = 8.0
+    nullspace_integral: object = 1.0
+    nullspace_integral_limit: float = 0.2
+    allocation_weights: object = None
+    max_gap: float = 0.1
+
+    @property
+    def has_estimator(self) -> bool:
+        return self.variant in ESTIMATOR_VARIANTS
+
+    @property
+    def uses_nullspace(self) -> bool:
+        return self.nullspace or self.variant == 'paper_nullspace'
+
+
+def law_params(data: dict | None, prefix: str = 'controller.') -> LawParams:
+    """LawParams from a mapping; unknown keys and bad variants raise ParamError naming the key."""
+    data = dict(data or {})
+    known = {f.name for f in dataclasses.fields(LawParams)}
+    for k in data:
+        if k not in known:
+            raise ParamError(prefix + k, f'unknown key (known: {", ".join(sorted(known))})')
+    p = LawParams(**data)
+    if p.variant not in VARIANTS:
+        raise ParamError(prefix + 'variant', f'must be one of {", ".join(VARIANTS)}; got {p.variant!r}')
+    if p.estimator not in FORMS:
+        raise ParamError(prefix + 'estimator', f'must be one of {", ".join(FORMS)}; got {p.estimator!r}')
+    for k in ('rate', 'model_scale', 'integral_limit', 'estimate_limit', 'nullspace_integral_limit', 'max_gap'):
+        v = getattr(p, k)
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not v > 0:
+            raise ParamError(prefix + k, f'must be a positive number, got {v!r}')
+    return p
+
+
+def gain_matrix(value, m: int, key: str = 'gain') -> np.ndarray:
+    """m x m SPD gain from a number, m numbers (diagonal), m*m numbers (row-major) or an m x m array."""
+    v = np.asarray(value, float)
+    if v.ndim == 0:
+        K = float(v) * np.eye(m)
+    elif v.shape == (m,):
+        K = np.diag(v)
+    elif v.shape == (m * m,):
+        K = v.reshape(m, m)
+    elif v.shape == (m, m):
+        K = v.copy()
+    else:
+        raise ParamError(key, f'expected 1, {m} or {m * m} values, got shape {v.shape}')
+    if not np.isfinite(K).all() or np.abs(K - K.T).max() > 1e-9 * max(1.0, np.abs(K).max()):
+        raise ParamError(key, 'must be finite and symmetric')
+    K = 0.5 * (K + K.T)
+    if np.linalg.eigvalsh(K).min() <= 0:
+        raise ParamError(key, 'must be positive definite')
+    return K
+
+
+def nullspace_vector(value, model: D.RobotModel, key: str) -> np.ndarray:
+    """nv gains from nv numbers, one number, or {position, attitude, joints}."""
+    nv, r = model.nv, model.root_nv
+    if isinstance(value, dict):
+        for k in value:
+            if k not in ('position', 'attitude', 'joints'):
+                raise ParamError(f'{key}.{k}', 'unknown key (known: attitude, joints, position)')
+        out = np.zeros(nv)
+        if model.root == 'free_flyer':
+            out[:3], out[3:6] = value.get('position', 0.0), value.get('attitude', 0.0)
+        elif model.root == 'planar':
+            out[:2], out[2] = value.get('position', 0.0), value.get('attitude', 0.0)
+        out[r:] = value.get('joints', 0.0)
+    else:
+        v = np.asarray(value, float)
+        if v.ndim == 0:
+            out = np.full(nv, float(v))
+        elif v.shape == (nv,):
+            out = v.copy()
+        else:
+            raise ParamError(key, f'expected 1 or {nv} values, or a mapping; got shape {v.shape}')
+    if not np.isfinite(out).all() or (out < 0).any():
+        raise ParamError(key, 'must be finite and >= 0')
+    return out
+
+
+def _clamp(x, limit):
+    return np.minimum(np.maximum(x, -limit), limit)
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def yaw_of(model: D.RobotModel, q) -> float:
+    if model.root == 'planar':
+        return float(q[2])
+    if model.root == 'free_flyer':
+        R = pin.Quaternion(np.asarray(q[3:7], float)).toRotationMatrix()
+        return float(math.atan2(R[1, 0], R[0, 0]))
+    return 0.0
+
+
+@dataclass
+class LawOutput:
+    thrusters: np.ndarray
+    joint_torques: np.ndarray
+    body_wrench: np.ndarray       # asked (6, vehicle body frame)
+    applied_wrench: np.ndarray    # B f
+    tau: np.ndarray               # generalized force asked (nv)
+    tau_applied: np.ndarray       # J_v^T B f + tau_j
+    tau_ct: np.ndarray
+    tau_ct_applied: np.ndarray
+    tau_dis_hat: np.ndarray
+    error: np.ndarray
+    mu: np.ndarray
+    saturated: bool = False
+    held: bool = False
+    extra: dict = field(default_factory=dict)
+
+
+class GeneralLaw:
+    """``reset(q, seed)`` then ``update(t, q, v, mu_d, mu_dot_d, mu_ddot_d)`` at ``params.rate``.
+
+    desc: the robot (the plant's description: its thrusters, limits and geometry); the controller's own model is
+    ``controller_model(desc, params.model_scale)`` unless ``model`` is given.
+    """
+
+    def __init__(self, params: LawParams, desc: RobotDescription, backend: str = 'fast',
+                 model: D.RobotModel | None = None, q0=None, seed: int = 0):
+        self.params = p = params
+        self.model = controller_model(desc, p.model_scale) if model is None else model
+        self.task = TaskModel(self.model, backend)
+        m, mod = self.task.m, self.model
+        self.m, self.nv, self.root_nv = m, mod.nv, mod.root_nv
+        if mod.root != 'fixed' and not np.array_equal(mod.joint_v, np.arange(self.root_nv, self.nv)):
+            raise ValueError('the joints must follow the root in v')
+        if mod.nq - (7 if mod.root == 'free_flyer' else self.root_nv) != len(mod.joint_v):
+            raise ValueError('only joints with nq = nv = 1 are supported (no continuous joints)')
+        G = {k: gain_matrix(getattr(p, k), m, 'controller.' + k) for k in GAIN_KEYS}
+        self.Gamma = G['gamma']
+        self.Gamma2 = self.Gamma @ self.Gamma
+        self.two_Gamma = 2.0 * self.Gamma
+        self.Kc, self.Kp, self.Ki, self.Kd = G['kc'], G['pid_kp'], G['pid_ki'], G['pid_kd']
+        self.estimator = Estimator(G['ko'], p.estimator, p.estimate_limit)
+        self.K0 = nullspace_vector(p.nullspace_stiffness, mod, 'controller.nullspace_stiffness')
+        self.D0 = nullspace_vector(p.nullspace_damping, mod, 'controller.nullspace_damping')
+        self.I0 = nullspace_vector(p.nullspace_integral, mod, 'controller.nullspace_integral')
+        self.allocation = WrenchAllocation(mod.B, mod.thrust_min, mod.thrust_max, p.allocation_weights)
+        self.max_torque = mod.torque_max
+        self.stats = {'updates': 0, 'held': 0, 'numerical_failure': 0, 'saturated': 0}
+        self.reset(mod.neutral() if q0 is None else q0, seed)
+
+    # --- state -------------------------------------------------------------------------------------------------
+    def reset(self, q, seed: int = 0) -> None:
+        """Zero the integrators, hold the heading (and, without ``posture``, the arm) of q, draw the initial
+        estimate uniform in +-initial_estimate (the planar law's seeded draw)."""
+        q = np.asarray(q, float)
+        mod, p = self.model, self.params
+        self.heading = yaw_of(mod, q)
+        first = 7 if mod.root == 'free_flyer' else self.root_nv   # the joints in q
+        self.posture = np.array(q[first:] if p.posture is None else p.posture, float)
+        if self.posture.shape != (len(mod.joint_v),):
+            raise ParamError('controller.posture', f'expected {len(mod.joint_v)} values, got {self.posture.size}')
+        rng = np.random.default_rng(seed)
+        a = p.initial_estimate
+        self.estimator.reset(rng.uniform(-a, a, self.m) if p.has_estimator else np.zeros(self.m))
+        self.integral = np.zeros(self.m)
+        self.ns_integral = np.zeros(self.nv)
+        self.t_prev = None
+        self.last = None
+        self.last_saturated = False
+        self._reference_constants()
+
+    def _reference_constants(self):
+        mod = self.model
+        q0 = mod.neutral()
+        if mod.root == 'planar':
+            q0[2] = self.heading
+            q0[3:] = self.posture
+            self._ref_q = q0
+            self._ref_offset = self.task.kinematics(q0, np.zeros(self.nv))[0]     # as the planar law
+        elif mod.root == 'free_flyer':
+            q0[7:] = self.posture
+            self._r_b = D.end_effector(mod, self.task.data, q0)                  # vehicle frame (q0 at origin)
+            roll, pitch = (float(x) for x in self.params.attitude)
+            self._R_ref = pin.rpy.rpyToMatrix(roll, pitch, self.heading)
+        else:
+            self._ref_q = q0
+            self._ref_q[:] = self.posture
+
+    def reference_error(self, q, v, mu_d, mud_d, mudd_d):
+        """(dq, v_ref, a_ref): the null-space reference on the tangent space (module docstring)."""
+        nv = self.nv
+        v_ref, a_ref = np.zeros(nv), np.zeros(nv)
+        root = self.model.root
+        if root == 'planar':
+            q_ref = self._ref_q.copy()
+            q_ref[:2] = mu_d - self._ref_offset
+            dq = q_ref - q
+            dq[2] = _wrap(dq[2])
+            v_ref[:2], a_ref[:2] = mud_d, mudd_d
+        elif root == 'free_flyer':
+            R = pin.Quaternion(np.asarray(q[3:7], float)).normalized().toRotationMatrix()
+            p_ref = mu_d - self._R_ref @ self._r_b
+            dq = np.empty(nv)
+            dq[:3] = R.T @ (p_ref - q[:3])
+            dq[3:6] = pin.log3(R.T @ self._R_ref)
+            dq[6:] = self.posture - q[7:]
+            v_ref[:3] = R.T @ mud_d
+            a_ref[:3] = R.T @ mudd_d - np.cross(v[3:6], v[:3])
+        else:
+            dq = self.posture - q
+        return dq, v_ref, a_ref
+
+    # --- the law -----------------------------------------------------------------------------------------------
+    def update(self, t, q, v, mu_d, mud_d, mudd_d) -> LawOutput:
+        self.stats['updates'] += 1
+        est = self.estimator
+        saved = (est.eta, est.eta_dot, est.tau_hat)
+        try:
+            with np.errstate(over='raise', invalid='raise', divide='raise'):
+                out, commit = self._compute(float(t), *(np.asarray(x, float) for x in (q, v, mu_d, mud_d, mudd_d)))
+            if not np.isfinite(np.concatenate([out.thrusters, out.joint_torques, out.tau_ct])).all():
+                raise FloatingPointError('non-finite output')
+        except (np.linalg.LinAlgError, FloatingPointError, ValueError):
+            est.eta, est.eta_dot, est.tau_hat = saved
+            self.stats['numerical_failure'] += 1
+            self.stats['held'] += 1
+            if self.last is None:
+                z = np.zeros
+                return LawOutput(z(self.allocation.n), z(len(self.max_torque)), z(6), z(6), z(self.nv),
+                                 z(self.nv), z(self.m), z(self.m), z(self.m), z(self.m), z(self.m), False, True)
+            return dataclasses.replace(self.last, held=True)
+        commit()
+        self.stats['saturated'] += bool(out.saturated)
+        self.last = out
+        return out
+
+    def _compute(self, t, q, v, mu_d, mud_d, mudd_d):
+        p = self.params
+        dt = 0.0 if self.t_prev is None else min(max(t - self.t_prev, 0.0), p.max_gap)
+        tm = self.task.evaluate(q, v)
+        mu, mu_dot, M_mu, J, J_bar = tm['mu'], tm['mu_dot'], tm['M_mu'], tm['J'], tm['J_bar']
+
+        e = mu_d - mu
+        e_dot = mud_d - mu_dot
+        step = dt * e
+        if self.last_saturated:
+            step = np.where(step * self.integral > 0, 0.0, step)
+        integral = _clamp(self.integral + step, p.integral_limit)
+
+        est = self.estimator
+        est.advance(dt)
+        use_est = p.has_estimator
+        tau_hat = est.estimate(M_mu, mu_dot) if use_est else np.zeros(self.m)
+
+        chi = e_dot + self.two_Gamma @ e + self.Gamma2 @ integral
+        if p.variant == 'pid':
+            tau_ct = self.Kp @ e + self.Ki @ integral + self.Kd @ e_dot
+        else:
+            mudd_r = mudd_d + self.two_Gamma @ e_dot + self.Gamma2 @ e
+            tau_ct = M_mu @ (mudd_r + self.Kc @ chi) - tau_hat + tm['N_mu']
+
+        tau = J.T @ tau_ct
+        ns_integral = None
+        if p.uses_nullspace:
+            dq, v_ref, a_ref = self.reference_error(q, v, mu_d, mud_d, mudd_d)
+            ns_step = dt * dq
+            if self.last_saturated:
+                ns_step = np.where(ns_step * self.ns_integral > 0, 0.0, ns_step)
+            ns_integral = _clamp(self.ns_integral + ns_step, p.nullspace_integral_limit)
+            a_0 = self.K0 * dq - self.D0 * v + self.I0 * ns_integral
+            a_0 += a_ref + self.D0 * v_ref
+            tau_0 = tm['M'] @ a_0 + tm['n']
+            tau = tau + tau_0 - J.T @ (J_bar.T @ tau_0)
+
+        # Actuators: the vehicle's generalized force -> body wrench -> thrusters; joints clipped.
+        r, mod = self.root_nv, self.model
+        Jv = tm['Jv']
+        if r:
+            wrench = np.linalg.pinv(Jv[:, :r].T) @ tau[:r]
+            f, sat_f = self.allocation.allocate(wrench)
+            applied = self.allocation.B @ f
+        else:
+            wrench, f, sat_f, applied = np.zeros(6), np.zeros(0), False, np.zeros(6)
+        tj = _clamp(tau[r:], self.max_torque)
+        sat = bool(sat_f or (np.abs(tau[r:]) > self.max_torque).any())
+        tau_applied = np.zeros(self.nv)
+        if r:
+            tau_applied += Jv.T @ applied
+        tau_applied[mod.joint_v] += tj
+        tau_ct_applied = J_bar.T @ tau_applied
+        if use_est:
+            est.update_rate(tau_ct_applied, tm['N_mu'], tm['Mdot'] @ mu_dot, chi)
+
+        out = LawOutput(thrusters=f, joint_torques=tj, body_wrench=wrench, applied_wrench=applied, tau=tau,
+                        tau_applied=tau_applied, tau_ct=tau_ct, tau_ct_applied=tau_ct_applied,
+                        tau_dis_hat=tau_hat.copy(), error=e, mu=mu, saturated=sat)
+
+        def commit():
+            self.integral = integral
+            if ns_integral is not None:
+                self.ns_integral = ns_integral
+            self.t_prev = t
+            self.last_saturated = sat
+        return out, commit
+
+
+# --- the planar robot, for the cross-check -------------------------------------------------------------------
+
+def planar_law(cp, pp, urdf: str, backend: str = 'reference') -> GeneralLaw:
+    """The general law on the planar robot with ``TaskSpaceController``'s settings: ControllerParams ``cp`` and
+    PlantParams ``pp`` (config/auvms.yaml) and config/auvms_planar.urdf through ``description_from_planar_params``."""
+    from auvms_sim.model.description import description_from_planar_params
+    if cp.variant not in VARIANTS:
+        raise ValueError(f'variant {cp.variant!r} has no general counterpart (known: {", ".join(VARIANTS)})')
+    desc = description_from_planar_params(pp.model, urdf, pp.thrusters, pp.motors)
+    lp = LawParams(variant=cp.variant, rate=cp.rate, model_scale=cp.model_scale,
+                   **{k: cp.gain(k) for k in GAIN_KEYS},
+                   integral_limit=cp.integral_limit, estimator=cp.estimator, estimate_limit=cp.estimate_limit,
+                   initial_estimate=cp.initial_estimate, nullspace=cp.nullspace, posture=list(cp.posture),
+                   nullspace_stiffness=list(cp.nullspace_stiffness), nullspace_damping=list(cp.nullspace_damping),
+                   nullspace_integral=list(cp.nullspace_integral),
+                   nullspace_integral_limit=cp.nullspace_integral_limit,
+                   allocation_weights=list(cp.allocation_weights), max_gap=cp.max_gap)
+    return GeneralLaw(lp, desc, backend, q0=np.array(pp.initial.q, float), seed=pp.simulation.seed)

@@ -1,0 +1,143 @@
+"""The controller's model of any vehicle-manipulator and its task-space terms (the general ``task_model``).
+
+The model is an ``auvms_sim.model.dynamics.RobotModel`` built from the same URDF + YAML as the plant with
+``controller_model(desc, factor)``: every inertial and hydrodynamic parameter times ``factor`` (the paper's 80 %),
+as ``auvms_sim.common.params.ModelParams.scaled`` does for the planar robot:
+
+* link masses and rotational inertias (Pinocchio's ``model.inertias``; centres of mass kept) and the joints'
+  armature;
+* the hulls' 6x6 added mass, linear and quadratic damping;
+* the fluid density (so the cylinders' strip added mass, their cross-flow drag and every buoyancy force) and
+  the cylinders' drag coefficient (so cross-flow drag is factor^2, exactly as the planar ``scaled`` does);
+* geometry (joint placements, thrusters, centres of buoyancy, volumes) is kept: the controller knows where its
+  arm and thrusters are. Joint friction, the current and the constant disturbance are unknown to it (zeroed).
+
+Task: mu = the end-effector frame's world position, its first ``m`` components: m = 2 (x, y) on a planar root,
+3 on a free flyer or a fixed base. With the LOCAL_WORLD_ALIGNED linear Jacobian J (m x nv: the free flyer's v is
+its body twist) and J_dot v the classical drift acceleration (``dynamics.end_effector_kinematics``):
+
+    M_mu = (J M^-1 J^T)^-1,   N_mu = M_mu (J M^-1 n - J_dot v),   J_bar = M^-1 J^T M_mu,
+    dM_mu/dt = [M_mu(q (+) h v) - M_mu(q (+) -h v)] / 2h                (q (+) xi = pinocchio.integrate)
+
+n = C v + D v + g + tau_f of the model (no inputs, no disturbance). These are the planar ``task_model``'s
+formulas operation for operation, so on the planar robot the two agree to rounding (test_general_law).
+
+Backends: ``fast`` takes M and n from the compiled kernel (``auvms_sim.model.kernel``), ``reference`` from
+Pinocchio + NumPy (``dynamics``); the kinematics come from Pinocchio in both.
+"""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pinocchio as pin
+
+from auvms_sim.model import dynamics as D
+from auvms_sim.model import kernel as Kn
+from auvms_sim.model.description import RobotDescription
+
+MDOT_STEP = 1e-4  # s: q (+) +-h v, as the planar task model
+N_MASK = Kn.T_RIGID | Kn.T_ADDED | Kn.T_DAMP | Kn.T_RESTORE | Kn.T_FRICTION  # n(q, v): no input, no disturbance
+LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+
+def task_dim(root: str) -> int:
+    """m: 2 on the planar root (x, y), 3 otherwise."""
+    return 2 if root == 'planar' else 3
+
+
+def scaled_description(desc: RobotDescription, factor: float) -> RobotDescription:
+    """The description part of the controller's model (the link inertias are scaled in ``controller_model``)."""
+    f = float(factor)
+    bodies = tuple(dataclasses.replace(
+        b, added_mass=f * np.asarray(b.added_mass), linear_damping=f * np.asarray(b.linear_damping),
+        quadratic_damping=f * np.asarray(b.quadratic_damping),
+        cylinder=None if b.cylinder is None else dataclasses.replace(
+            b.cylinder, drag_coefficient=f * b.cylinder.drag_coefficient)) for b in desc.bodies)
+    joints = tuple(dataclasses.replace(j, armature=f * j.armature, coulomb_friction=0.0, viscous_friction=0.0)
+                   for j in desc.joints)
+    env = dataclasses.replace(desc.environment, fluid_density=f * desc.environment.fluid_density,
+                              current=np.zeros(3), vehicle_wrench=np.zeros(6),
+                              joint_torques=np.zeros(len(desc.joints)), friction=False)
+    return dataclasses.replace(desc, bodies=bodies, joints=joints, environment=env)
+
+
+def controller_model(desc: RobotDescription, factor: float = 0.8) -> D.RobotModel:
+    """The controller's RobotModel: ``desc`` with every inertial and hydrodynamic parameter times ``factor``."""
+    model = D.RobotModel(scaled_description(desc, factor))
+    pm = model.pin
+    for j in range(1, pm.njoints):
+        I = pm.inertias[j]
+        pm.inertias[j] = pin.Inertia(factor * float(I.mass), I.lever.copy(), factor * I.inertia.copy())
+    return model
+
+
+class TaskModel:
+    """``evaluate(q, v)`` -> dict(M, n, mu, J, jdqd, mu_dot, M_mu, N_mu, J_bar, Mdot, Jv) of one RobotModel."""
+
+    def __init__(self, model: D.RobotModel, backend: str = 'fast'):
+        if backend not in ('fast', 'reference'):
+            raise ValueError(f"backend must be 'fast' or 'reference', got {backend!r}")
+        self.model = model
+        self.data = model.createData()
+        self.fast = backend == 'fast'
+        self.m = task_dim(model.root)
+        self.nv = model.nv
+        self.root_nv = model.root_nv
+        if self.fast:
+            self.K = Kn.pack(model)
+            self.added = bool(model.use_added_mass)
+            self._no_thrust = np.zeros(model.B.shape[1])
+            self._no_torque = np.zeros(len(model.joint_v))
+
+    # --- the model's terms -------------------------------------------------------------------------------------
+    def mass_matrix(self, q) -> np.ndarray:
+        if self.fast:
+            M = np.empty((self.nv, self.nv))
+            Kn.mass_matrix(q, self.K, self.added, M)
+            return M
+        return D.mass_matrix(self.model, self.data, q)
+
+    def mass_bias(self, q, v):
+        if self.fast:
+            n = np.empty(self.nv)
+            Kn.bias_terms(q, v, self.K, N_MASK if self.added else N_MASK & ~Kn.T_ADDED, self._no_thrust,
+                          self._no_torque, n)
+            return self.mass_matrix(q), n
+        return D.mass_matrix(self.model, self.data, q), D.bias(self.model, self.data, q, v)
+
+    def kinematics(self, q, v):
+        """(mu, J, J_dot v, J_v): the task (first m components) and the vehicle Jacobian (6 x nv; None if fixed)."""
+        m, d = self.model, self.data
+        mu, J, jdv = D.end_effector_kinematics(m, d, q, v)
+        Jv = D.vehicle_jacobian(m, d) if m.root != 'fixed' else None
+        k = self.m
+        return mu[:k].copy(), J[:k].copy(), jdv[:k].copy(), Jv
+
+    def end_effector(self, q) -> np.ndarray:
+        return D.end_effector(self.model, self.data, q)[:self.m].copy()
+
+    def integrate(self, q, xi) -> np.ndarray:
+        return pin.integrate(self.model.pin, q, xi)
+
+    def _inertia(self, q) -> np.ndarray:
+        """M_mu(q) (the planar task model's ``_inertia``: M at rest, the Jacobian, no symmetrization)."""
+        M = self.mass_matrix(q)
+        J = pin.computeFrameJacobian(self.model.pin, self.data.pin, q, self.model.ee_frame, LWA)[:self.m]
+        return np.linalg.inv(J @ np.linalg.solve(M, J.T))
+
+    def evaluate(self, q, v, with_mdot: bool = True) -> dict:
+        q = np.ascontiguousarray(q, float)
+        v = np.ascontiguousarray(v, float)
+        M, n = self.mass_bias(q, v)
+        mu, J, jdqd, Jv = self.kinematics(q, v)
+        X = np.linalg.solve(M, J.T)              # M^-1 J^T
+        M_mu = np.linalg.inv(J @ X)
+        M_mu = 0.5 * (M_mu + M_mu.T)
+        if with_mdot:
+            h = MDOT_STEP
+            Mdot = (self._inertia(self.integrate(q, h * v)) - self._inertia(self.integrate(q, -h * v))) / (2 * h)
+        else:
+            Mdot = np.zeros((self.m, self.m))
+        return dict(M=M, n=n, mu=mu, J=J, jdqd=jdqd, M_mu=M_mu, N_mu=M_mu @ (X.T @ n - jdqd), J_bar=X @ M_mu,
+                    Mdot=Mdot, Jv=Jv, mu_dot=J @ v)

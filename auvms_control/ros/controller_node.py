@@ -1,0 +1,647 @@
+"""The ``controller`` node: the task-space controller (auvms_control.law.controller) on ROS 2 topics.
+
+When the law runs is the parameter ``sync`` (start only):
+
+* ``stamp`` (default; auvms's own simulator): it pairs ``odom`` and ``joint_states`` by stamp, evaluates the
+  desired end-effector state at that stamp from the latest ``trajectory`` (a horizon of points), runs the control
+  law and answers with ``cmd/thrusters`` and ``cmd/joint_torques`` stamped with the state's stamp (the lockstep
+  handshake), plus the body wrench before allocation, the tracking error and the disturbance estimate. Without a
+  trajectory covering the state's stamp it answers nothing when ``wait_for_trajectory`` is true (a lockstep
+  simulator then waits, which keeps runs deterministic; a free-running one zeroes its actuators after its command
+  timeout), or zero commands when false (beyond the horizon it then holds the horizon's last point). When the
+  state stops for ``state_timeout`` wall seconds it publishes zero commands once. A state stamp seen before is
+  answered with the same command (a re-sent state is not integrated twice).
+* ``latest`` (any other robot stack: drivers, Gazebo, Stonefish, ros2_control): a timer at controller.rate on the
+  node's clock (wall time, or sim time with use_sim_time) takes the newest odom and the newest joint_states, runs
+  the law at the clock's time (its dt from the clock) with the desired state at that time, and publishes the
+  commands stamped now. Nothing needs equal stamps, a /clock or a trajectory on a sim grid. A state older than
+  ``max_state_age`` or stamped more than ``max_state_lead`` ahead of the clock: the last output is held for one
+  period, then zero commands every period until both states are fresh again (the law then restarts); said once
+  in the log when it happens and once when it recovers, counted on /diagnostics. Without a trajectory covering
+  now: zero commands (``wait_for_trajectory``) or the horizon's last point held.
+
+Joint states as drivers send them: the arm's ``joint_names`` among other joints (a gripper), in any order;
+without velocity, the velocity is a first-order filtered (``velocity_filter`` s) difference of the positions over
+their stamps (said on /diagnostics: ``joint_velocity: estimated``).
+
+The command convention (``thruster_command_type``, ``joint_command_type``; conversions.Interface): JointState
+effort (the default), Float64MultiArray (ros2_control forward command controllers, Stonefish), one Float64 per
+thruster (Gazebo's thruster plugin), or for the thrusters a WrenchStamped body wrench on ``cmd/wrench`` in
+base_frame (stacks with their own allocation: the wrench the allocated, saturated thrust makes, which is what the
+estimator takes as applied). sync ``stamp`` needs stamped commands (JointState, or WrenchStamped for the
+thrusters): another convention with it is refused at start, naming both parameters. Names and frames:
+``joint_names``, ``thruster_names``, ``world_frame``, ``base_frame``. docs/integration.md: which values suit
+which stack.
+
+Bad input is refused, counted on /diagnostics and warned about (throttled), never used: odom and joint_states
+that are not finite, malformed, in other frames or beyond the plausibility bounds (conversions); a state stamped
+ahead of the clock (``future_states``: more than ``stamp_tolerance`` s ahead of /clock with sync stamp,
+``max_state_lead`` s ahead of the node clock with latest) or before the last answered one / the newest of its topic
+(``stale_states``; after ``state_timeout`` without state such a state is taken as a restarted simulator and resets
+the law); a trajectory that is malformed, not in world_frame, beyond the bounds, or starts ``stamp_tolerance`` s
+after / ends before the clock (``refused_trajectories``; the previous one is kept). With sync stamp the stamp
+checks against the clock apply once /clock has been received.
+
+The clock (sync stamp) is the newest /clock, read from its bytes (rclpy's sim-time clock, use_sim_time, costs
+~0.1 ms of Python per /clock message, on the loop's critical path); without /clock no stamp is judged against a
+clock. Its timers run on wall time. With sync latest the node's own clock is the clock.
+"""
+from __future__ import annotations
+
+import math
+import struct
+import sys
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import Vector3Stamped, WrenchStamped
+from nav_msgs.msg import Odometry
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock as RosClock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64, Float64MultiArray
+from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+from auvms_sim.wire import cdr
+from auvms_sim.common import topics
+from auvms_sim.wire import conversions as cv
+from auvms_sim.ros.nodeutil import (ReaderGate, TypedParameters, defaults_of, field_docs, run_node, start_only_reason,
+                                usage_text)
+from auvms_sim.common.params import PLANT_SECTIONS, ParamError, PlantParams, _b, _f, _i, _s, from_dict
+
+from auvms_control.law.controller import ControllerParams, TaskSpaceController
+from auvms_control.trajectory.planner import from_points
+
+NODE_NAME = 'controller'
+_CLOCK = struct.Struct('<iI')  # builtin_interfaces/Time in a serialized rosgraph_msgs/Clock
+
+
+SYNC_MODES = ('stamp', 'latest')
+
+
+@dataclass
+class ControllerNodeParams:
+    """The controller node's own parameters (top-level ROS names); names, frames and command conventions are
+    conversions.Interface's."""
+    sync: str = _s('stamp', SYNC_MODES, "stamp: answer each odom/joint_states pair of equal stamps, commands "
+                                        "stamped with it (auvms's lockstep simulator); latest: a timer at "
+                                        "controller.rate on the node clock runs on the newest states, commands "
+                                        "stamped now (any other robot stack)")
+    # 0.2 s: ten periods of a 50 Hz odometry; a vehicle at 1 m/s moves 20 cm in that time.
+    max_state_age: float = _f(0.2, 'pos', 'latest: s by which odom and joint_states may lag the node clock; '
+                                          'older: hold the last output one period, then zero commands')
+    max_state_lead: float = _f(0.05, 'nonneg', 'latest: s a state may be stamped ahead of the node clock (clock '
+                                               'offsets between hosts); beyond: refused (future_states)')
+    velocity_filter: float = _f(0.02, 'nonneg', 's, time constant of the first-order filter on joint velocities '
+                                                'estimated from positions (joint_states without velocity); 0: the '
+                                                'raw difference')
+    wait_for_trajectory: bool = _b(True, 'answer no state that the trajectory does not cover (lockstep); '
+                                         'false: zero commands / hold the last point')
+    # Keep it above the simulator's lockstep_timeout (0.2 s): a live lockstep simulator re-sends its state that
+    # often while it waits, so only a simulator that is gone triggers the zero output (stamped like the last
+    # answer: a second answer for one stamp, which the simulator takes after the first, in order).
+    state_timeout: float = _f(0.5, 'pos', 'wall s without a state after which zero commands are published once')
+    stamp_tolerance: float = _f(1.0, 'pos', 'sim s a state or trajectory stamp may lead the clock (else refused)')
+    diagnostics_period: float = _f(1.0, 'pos', 'wall s between /diagnostics messages')
+    # Only observers read them (recorder, plots), and every message costs each reader a wake-up.
+    observers_period: float = _f(0.0, 'nonneg', 'sim s between controller/* messages (body_wrench, '
+                                                'tracking_error, disturbance_estimate); 0 = with every answer')
+    qos_depth: int = _i(500, 'pos', 'keep-last depth of the state and command topics')
+    wait_for_subscribers: int = _i(0, 'nonneg', 'answer nothing until every output topic has this many matched '
+                                                'readers (the launcher: the observers started first, so that a '
+                                                'recorder gets the first command); 0 = at once')
+
+
+@dataclass
+class ControllerConfig:
+    plant: PlantParams
+    controller: ControllerParams
+    node: ControllerNodeParams
+    iface: cv.Interface
+
+
+def build_config(data: dict) -> ControllerConfig:
+    plant = from_dict(PlantParams, {k: data[k] for k in PLANT_SECTIONS if k in data})
+    ctrl = from_dict(ControllerParams, data.get('controller'), 'controller.')
+    node = from_dict(ControllerNodeParams,
+                     {k: data[k] for k in data if k in ControllerNodeParams.__annotations__})
+    iface = cv.interface_from_dict(data, len(plant.thrusters.x))
+    bad = iface.unstamped_command()
+    if node.sync == 'stamp' and bad:
+        raise ParamError('sync', f'sync stamp answers each state with commands stamped with it, and {bad} has no '
+                                 f'stamp: use sync latest, or joint_state (thrusters: joint_state or wrench)')
+    return ControllerConfig(plant, ctrl, node, iface)
+
+
+START_ONLY = ('sync',) + cv.INTERFACE_KEYS
+
+
+def frozen_reason(name: str) -> str | None:
+    if name in START_ONLY:
+        return 'cannot change at runtime: the topics and timers are made with it at start (restart the controller)'
+    return start_only_reason(name, "the controller's model", 'controller')
+
+
+def all_defaults() -> dict:
+    d = defaults_of(PlantParams())
+    d.update(defaults_of(ControllerParams(), 'controller.'))
+    d.update(defaults_of(ControllerNodeParams()))
+    d.update(cv.INTERFACE_DEFAULTS)
+    return d
+
+
+def all_docs() -> dict:
+    d = field_docs(PlantParams)
+    d.update(field_docs(ControllerParams, 'controller.'))
+    d.update(field_docs(ControllerNodeParams))
+    d.update(cv.INTERFACE_DOCS)
+    return d
+
+
+TOPICS = ('odom [nav_msgs/Odometry: world_frame, twist in base_frame] (in)',
+          'joint_states [sensor_msgs/JointState: joint_names among any others] (in)',
+          '/clock [rosgraph_msgs/Clock] (in, sync stamp)',
+          'trajectory [trajectory_msgs/MultiDOFJointTrajectory, transient local] (in)',
+          'cmd/thrusters [thruster_command_type joint_state: sensor_msgs/JointState effort N of thruster_names; '
+          'float64_multi_array: std_msgs/Float64MultiArray] (out)',
+          'cmd/thrusters/<name> or thruster_topics [std_msgs/Float64 N] (out, float64_per_thruster)',
+          'cmd/wrench [geometry_msgs/WrenchStamped, base_frame] (out, thruster_command_type wrench)',
+          'cmd/joint_torques [joint_command_type joint_state: sensor_msgs/JointState effort N m of joint_names; '
+          'float64_multi_array: std_msgs/Float64MultiArray] (out)',
+          'controller/body_wrench [geometry_msgs/WrenchStamped, base_frame] (out)',
+          'controller/tracking_error [geometry_msgs/Vector3Stamped, world_frame, m] (out)',
+          'controller/disturbance_estimate [geometry_msgs/Vector3Stamped, world_frame, N] (out)',
+          '/diagnostics [diagnostic_msgs/DiagnosticArray] (out)')
+
+
+# --- helpers (pure) ------------------------------------------------------------------------------------------------
+
+MAX_TRAJECTORY_ACCELERATION = 100.0  # m/s^2: a plausibility bound, as conversions.MAX_* for states
+
+
+def check_trajectory(sampler, now: float | None, tolerance: float) -> None:
+    """ValueError unless the trajectory's points are within the plausibility bounds and, when the clock is known
+    (``now`` s; None before the first /clock), it neither starts more than ``tolerance`` s after it nor ends more
+    than ``tolerance`` s before it (a message from another run, or a clock gone wrong)."""
+    for name, values, limit in (('position', sampler.pos, cv.MAX_POSITION), ('velocity', sampler.vel, cv.MAX_SPEED),
+                                ('acceleration', sampler.acc, MAX_TRAJECTORY_ACCELERATION)):
+        worst = float(np.abs(values).max())
+        if worst > limit:
+            raise ValueError(f'{name} {worst:g} is out of range (|value| <= {limit:g})')
+    if now is None:
+        return
+    if sampler.t_start > now + tolerance:
+        raise ValueError(f'starts at {sampler.t_start:.3f} s, {sampler.t_start - now:.3f} s after the clock')
+    if sampler.t_end < now - tolerance:
+        raise ValueError(f'ended at {sampler.t_end:.3f} s, {now - sampler.t_end:.3f} s before the clock')
+
+
+def desired_at(sampler, t: float, wait: bool):
+    """(mu_d, mu_dot_d, mu_ddot_d) at t from a trajectory.PointSampler, or None when the controller must wait.
+
+    Before the horizon's first point the sampler holds it (the start point, at rest): covered. At or after the
+    last point: None when ``wait`` (lockstep: the next message will cover it; at its very last point a window gives
+    its last quintic's end value, equal to the next window's knot only to rounding, so a run whose trajectory node
+    lags would not be bit-identical to one whose node does not), else the last point held at rest.
+    """
+    if sampler is None or (wait and t >= sampler.t_end):
+        return None
+    return sampler.sample(t)
+
+
+def warm_up(cfg: ControllerConfig) -> None:
+    """Two updates of a throwaway controller at the initial state: the law's compiled kernels (numba cache) load
+    now, not at the first state, which would otherwise wait 0.2-0.8 s for its answer (a hole in a free run)."""
+    ctrl = TaskSpaceController(cfg.controller, cfg.plant)
+    q, zero = np.array(cfg.plant.initial.q, float), np.zeros(2)
+    for t in (0.0, ctrl.period):
+        ctrl.update(t, q, np.zeros(len(q)), zero, zero, zero)
+
+
+# --- the node -----------------------------------------------------------------------------------------------------
+
+class VelocityEstimator:
+    """Joint velocities from positions alone (a driver that sends no velocity): the difference of successive
+    positions over their stamps through a first-order low-pass of time constant ``tau`` (exact discretization,
+    a = 1 - exp(-dt / tau); tau 0: the raw difference), clipped to the plausibility bound. A stamp seen before
+    keeps the estimate (a re-sent message); a stamp going backwards or a gap longer than ``max_gap`` restarts it
+    at zero (no difference over a gap means anything)."""
+
+    def __init__(self, tau: float, max_gap: float):
+        self.tau, self.max_gap = tau, max_gap
+        self.last = None  # (stamp ns, positions, velocity estimate)
+        self.restarts = 0
+
+    def update(self, stamp: int, pos: np.ndarray) -> np.ndarray:
+        last = self.last
+        if last is not None and stamp == last[0]:
+            return last[2]
+        if last is None or stamp < last[0] or (stamp - last[0]) / cv.NS > self.max_gap:
+            vel = np.zeros(len(pos))
+            self.restarts += last is not None
+        else:
+            dt = (stamp - last[0]) / cv.NS
+            raw = (pos - last[1]) / dt
+            a = 1.0 if self.tau <= 0 else -math.expm1(-dt / self.tau)
+            vel = np.clip(last[2] + a * (raw - last[2]), -cv.MAX_RATE, cv.MAX_RATE)
+        self.last = (stamp, pos, vel)
+        return vel
+
+
+class CommandOutputs:
+    """The command publishers of one convention (conversions.Interface) and the bytes they send; ``encode``
+    returns [(publisher, bytes)] for thruster forces, joint torques and the body wrench they make."""
+
+    def __init__(self, node: Node, iface: cv.Interface, qos):
+        pub = node.create_publisher
+        self.items = []  # (publisher, encoder(stamp ns, thrusters, torques, wrench) -> bytes)
+        n_thr, n_jt = len(iface.thruster_names), len(iface.joint_names)
+        kind = iface.thruster_command_type
+        if kind == 'joint_state':
+            w = cdr.JointStateWriter(iface.thruster_names, positions=False, velocities=False)
+            self.items.append((pub(JointState, topics.THRUSTER_TOPIC, qos), lambda s, f, t, b: w.encode(s, f)))
+        elif kind == 'float64_multi_array':
+            wa = cdr.Float64ArrayWriter(n_thr)
+            self.items.append((pub(Float64MultiArray, topics.THRUSTER_TOPIC, qos), lambda s, f, t, b: wa.encode(f)))
+        elif kind == 'float64_per_thruster':
+            for i, topic in enumerate(iface.per_thruster_topics()):
+                self.items.append((pub(Float64, topic, qos), lambda s, f, t, b, i=i: cdr.float64_cdr(f[i])))
+        else:  # wrench
+            ww = cdr.PlanarVectorWriter('wrench', iface.base_frame)
+            self.items.append((pub(WrenchStamped, topics.WRENCH_TOPIC, qos), lambda s, f, t, b: ww.encode(s, b)))
+        if iface.joint_command_type == 'joint_state':
+            wj = cdr.JointStateWriter(iface.joint_names, positions=False, velocities=False)
+            self.items.append((pub(JointState, topics.JOINT_TOPIC, qos), lambda s, f, t, b: wj.encode(s, t)))
+        else:
+            wja = cdr.Float64ArrayWriter(n_jt)
+            self.items.append((pub(Float64MultiArray, topics.JOINT_TOPIC, qos), lambda s, f, t, b: wja.encode(t)))
+
+    def encode(self, stamp, thrusters, torques, wrench):
+        return [(p, enc(stamp, thrusters, torques, wrench)) for p, enc in self.items]
+
+
+class ControllerNode(Node):
+    """The controller; see the module docstring."""
+
+    def __init__(self, **node_kwargs):
+        super().__init__(NODE_NAME, **node_kwargs)
+        self.finished = False
+        self.exit_code = 0
+        self.params = TypedParameters(self, all_defaults(), all_docs(), build_config, frozen_reason,
+                                      self._on_params_changed,
+                                      owned=tuple(f'{s}.' for s in PLANT_SECTIONS) + ('controller.',))
+        self.cfg = self.params.current()  # ParamError ends the node (exit 2)
+        self.params.watch()
+        self.ctrl = TaskSpaceController(self.cfg.controller, self.cfg.plant)
+        warm_up(self.cfg)
+        self.seed = self.cfg.plant.simulation.seed
+        iface = self.iface = self.cfg.iface
+        self.latest_mode = self.cfg.node.sync == 'latest'
+
+        qos = QoSProfile(depth=self.cfg.node.qos_depth, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.VOLATILE)
+        traj_qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        pub = self.create_publisher
+        # The commands as CDR bytes in the chosen convention (auvms_sim.wire.cdr; test_cdr.py checks the writers
+        # against rclpy's serialization).
+        self.outputs = CommandOutputs(self, iface, qos)
+        self.pub_wrench = pub(WrenchStamped, 'controller/body_wrench', qos)
+        self.pub_error = pub(Vector3Stamped, 'controller/tracking_error', qos)
+        self.pub_dist = pub(Vector3Stamped, 'controller/disturbance_estimate', qos)
+        self.pub_diag = pub(DiagnosticArray, '/diagnostics', qos)
+        self.gate = ReaderGate(self, [p for p, _ in self.outputs.items] + [self.pub_wrench, self.pub_error,
+                                                                          self.pub_dist],
+                               self.cfg.node.wait_for_subscribers)
+        # The newest state only: a controller that falls behind a free-running simulator answers the present,
+        # not a queue of past states (lockstep has one state in flight, so nothing is lost there).
+        latest = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+        # Raw, read by auvms_sim.wire.cdr and checked by the conversions (an rclpy Odometry object costs tens of µs).
+        self.create_subscription(Odometry, 'odom', self._on_odom, latest, raw=True)
+        self.create_subscription(JointState, 'joint_states', self._on_joint_states, latest, raw=True)
+        self.wire_wrench = cdr.PlanarVectorWriter('wrench', iface.base_frame)
+        self.wire_vector = cdr.PlanarVectorWriter('vector', iface.world_frame)
+        self.wire_vehicle = cdr.VehicleReader(iface.world_frame, iface.base_frame)
+        self.wire_arm = cdr.ArmReader(iface.joint_names, require_velocity=False)
+        self.velocity = VelocityEstimator(self.cfg.node.velocity_filter, max(self.cfg.node.max_state_age,
+                                                                            self.cfg.controller.max_gap))
+        # Raw: rclpy would build ~10 Python objects per point (~2 ms a message, a stall of the loop); the few
+        # numbers needed are read from the bytes (cdr.trajectory_from_cdr).
+        self.create_subscription(MultiDOFJointTrajectory, 'trajectory', self._on_trajectory, traj_qos, raw=True)
+        self.sim_clock_ns = None  # the newest /clock (_clock_ns)
+        if not self.latest_mode:
+            self.create_subscription(RosClock, '/clock', self._on_clock, latest, raw=True)
+
+        self.counters = {'states': 0, 'answers': 0, 'repeated_answers': 0, 'refused_odom': 0,
+                         'refused_joint_states': 0, 'stale_states': 0, 'future_states': 0, 'trajectories': 0,
+                         'refused_trajectories': 0,
+                         'waiting_for_trajectory': 0, 'zero_outputs': 0, 'state_timeouts': 0, 'resets': 0,
+                         'parameter_changes_refused': 0, 'estimated_velocities': 0, 'waiting_for_readers': 0}
+        if self.latest_mode:
+            self.counters.update({'state_too_old': 0, 'held_outputs': 0, 'stale_periods': 0})
+        self.odom = None    # (stamp ns, pose, nu)
+        self.arm = None     # (stamp ns, pos, vel)
+        self.velocity_estimated = False  # the newest joint_states had no velocity
+        self.desired = None
+        self.pending = None  # a paired state waiting for a trajectory that covers it
+        self.last_stamp = None
+        self.last_answer = None  # the messages of the last answer, re-sent for a repeated stamp
+        self.last_values = (np.zeros(len(iface.thruster_names)), np.zeros(len(iface.joint_names)), np.zeros(3))
+        self.psi_prev = None
+        self.started = False
+        self.last_state_wall = None
+        self.next_observers_t = -math.inf  # s: controller/* topics due (observers_period)
+        self.timed_out = False
+        self.stale = None      # latest: why the state is not fresh (None: fresh, or no state yet)
+        self.had_state = False  # latest: a fresh pair has been used (before: nothing is published)
+        self._warned_at = {}
+        # On wall time, not the node's (sim) clock: when the simulator stops, /clock stops with its state, and a
+        # sim-time timer would never see the state go stale.
+        wall = Clock(clock_type=ClockType.STEADY_TIME)
+        if self.latest_mode:
+            # On the node's clock (wall, or /clock with use_sim_time): the law's dt and the states' ages are
+            # measured on the clock their stamps are on.
+            self.create_timer(1.0 / self.cfg.controller.rate, self._on_tick)
+        else:
+            self.create_timer(0.1, self._check_state_timeout, clock=wall)
+        self.create_timer(self.cfg.node.diagnostics_period, self._publish_diagnostics, clock=wall)
+        self.get_logger().info(f'variant {self.cfg.controller.variant} at {self.cfg.controller.rate:g} Hz, sync '
+                               f'{self.cfg.node.sync}, commands {iface.thruster_command_type} / '
+                               f'{iface.joint_command_type}')
+
+    # --- parameters -------------------------------------------------------------------------------------------
+    def _on_params_changed(self, cfg, names):
+        old = self.ctrl
+        self.cfg = cfg
+        if any(n.startswith('controller.') for n in names):
+            new = TaskSpaceController(cfg.controller, cfg.plant)
+            new.continue_from(old)  # the one place a run is carried over (integrators, estimator, counters)
+            self.ctrl = new
+        self.velocity.tau = cfg.node.velocity_filter
+        self.velocity.max_gap = max(cfg.node.max_state_age, cfg.controller.max_gap)
+        self.get_logger().info(f'parameters changed: {", ".join(sorted(names))}')
+
+    def _warn(self, key, text, every=2.0):
+        now = time.monotonic()
+        if now - self._warned_at.get(key, -math.inf) >= every:
+            self._warned_at[key] = now
+            self.get_logger().warning(text)
+
+    # --- inputs -----------------------------------------------------------------------------------------------
+    def _clock_ns(self):
+        """The clock stamps are judged against, ns; None when there is none yet. sync stamp: the newest /clock
+        (no stamp is judged against a clock before it); latest: the node's clock (None while a sim-time clock
+        has not started)."""
+        if self.latest_mode:
+            return self.get_clock().now().nanoseconds or None
+        return self.sim_clock_ns
+
+    def _on_clock(self, data):
+        if len(data) >= 12 and data[:2] == b'\x00\x01':  # (a malformed /clock is not ours to judge: ignored)
+            sec, nanosec = _CLOCK.unpack_from(data, 4)
+            if sec >= 0 and nanosec < cv.NS and (sec or nanosec):
+                self.sim_clock_ns = sec * cv.NS + nanosec
+
+    def _stamp_ok(self, stamp: int, what: str, newest) -> bool:
+        """False (counted, warned) for a state stamped ahead of the clock, or before the last answered state while
+        states flow (after state_timeout without any, an earlier stamp is a restarted simulator: accepted).
+        latest: ahead of the node clock by more than max_state_lead, or before the newest state of its topic
+        while that one is still fresh (``newest``: (stamp, ...) or None)."""
+        now = self._clock_ns()
+        node = self.cfg.node
+        lead = node.max_state_lead if self.latest_mode else node.stamp_tolerance
+        if now is not None and stamp > now + cv.time_to_ns(lead):
+            self.counters['future_states'] += 1
+            self._warn('future', f'{what} stamped {stamp / cv.NS:.3f} s, {(stamp - now) / cv.NS:.3f} s ahead of the '
+                                 f'clock: refused [{self.counters["future_states"]} so far]')
+            return False
+        if self.latest_mode:
+            before, last = newest is not None and stamp < newest[0], None if newest is None else newest[0]
+            before = before and (now is None or now - last <= cv.time_to_ns(node.max_state_age))
+        else:
+            last = self.last_stamp
+            before = last is not None and stamp < last and not self.timed_out
+        if before:
+            self.counters['stale_states'] += 1
+            self._warn('stale', f'{what} stamped {stamp / cv.NS:.3f} s, before the last state '
+                                f'{"answered" if not self.latest_mode else "received"} ({last / cv.NS:.3f} s): '
+                                f'refused [{self.counters["stale_states"]} so far]')
+            return False
+        return True
+
+    def _on_odom(self, data):
+        try:
+            odom = self.wire_vehicle.read(data)
+        except cv.MessageError as exc:
+            self.counters['refused_odom'] += 1
+            self._warn('odom', f'odom refused: {exc} [{self.counters["refused_odom"]} so far]')
+            return
+        if self._stamp_ok(odom[0], 'odom', self.odom):
+            self.odom = odom
+            if not self.latest_mode:
+                self._try_pair()
+
+    def _on_joint_states(self, data):
+        try:
+            stamp, pos, vel = self.wire_arm.read(data)
+        except cv.MessageError as exc:
+            self.counters['refused_joint_states'] += 1
+            self._warn('js', f'joint_states refused: {exc} [{self.counters["refused_joint_states"]} so far]')
+            return
+        if not self._stamp_ok(stamp, 'joint_states', self.arm):
+            return
+        self.velocity_estimated = vel is None
+        if vel is None:  # a driver without velocities: a filtered difference of the positions
+            vel = self.velocity.update(stamp, pos)
+            self.counters['estimated_velocities'] += 1
+        self.arm = (stamp, pos, vel)
+        if not self.latest_mode:
+            self._try_pair()
+
+    def _on_trajectory(self, data):
+        try:
+            frame_id, points = cdr.trajectory_from_cdr(data)
+            if frame_id not in (self.iface.world_frame, ''):
+                raise ValueError(f'frame {frame_id!r}, expected {self.iface.world_frame!r}')
+            sampler = from_points(*points)
+            now = self._clock_ns()
+            check_trajectory(sampler, None if now is None else cv.ns_to_time(now), self.cfg.node.stamp_tolerance)
+        except ValueError as exc:
+            self.counters['refused_trajectories'] += 1
+            self._warn('traj', f'trajectory refused (the previous one is kept): {exc} '
+                               f'[{self.counters["refused_trajectories"]} so far]')
+            return
+        self.desired = sampler
+        self.counters['trajectories'] += 1
+        if self.pending is not None:
+            state, self.pending = self.pending, None
+            self._answer(*state)
+
+    def _try_pair(self):
+        if self.odom is None or self.arm is None or self.odom[0] != self.arm[0]:
+            return
+        (stamp, pose, nu), (_, pos, vel) = self.odom, self.arm
+        self.odom = self.arm = None  # a re-sent state pairs again, once
+        self.last_state_wall = time.monotonic()
+        if self.timed_out:
+            self.timed_out = False
+            self.get_logger().info('state again')
+        self._answer(stamp, pose, nu, pos, vel)
+
+    # --- sync latest: the timer -------------------------------------------------------------------------------
+    def _on_tick(self):
+        now = self.get_clock().now().nanoseconds
+        if now <= 0 or not self.gate.check():
+            return  # a sim-time clock that has not started, or observers still to be matched
+        node = self.cfg.node
+        problems = []
+        for what, state in (('odom', self.odom), ('joint_states', self.arm)):
+            if state is None:
+                problems.append(f'no {what}')
+                continue
+            age = now - state[0]
+            if age > cv.time_to_ns(node.max_state_age):
+                problems.append(f'{what} {age / cv.NS:.3f} s old')
+            elif age < -cv.time_to_ns(node.max_state_lead):
+                problems.append(f'{what} stamped {-age / cv.NS:.3f} s ahead of the clock')
+        if problems:
+            if self.had_state:
+                self._state_not_fresh(now, '; '.join(problems))
+            return
+        if self.stale is not None:
+            self.get_logger().info(f'state fresh again after {self.counters["stale_periods"]} stale periods so far '
+                                   f'(was: {self.stale}): control resumes (the law restarts)')
+            self.stale = None
+            self.started = False  # its integrators and estimate belong to outputs that were not applied
+        self.had_state = True
+        (_, pose, nu), (_, pos, vel) = self.odom, self.arm
+        self._run_law(now, pose, nu, pos, vel)
+
+    def _state_not_fresh(self, now: int, why: str):
+        """Hold the last output for one period, then zero commands every period (said once, counted)."""
+        self.counters['stale_periods'] += 1
+        if self.stale is None:
+            self.stale = why
+            self.counters['state_too_old'] += 1
+            self.get_logger().warning(f'state not fresh ({why}; max_state_age {self.cfg.node.max_state_age:g} s): '
+                                      'last output held for one period, then zero commands '
+                                      f'[{self.counters["state_too_old"]} times so far]')
+            self.counters['held_outputs'] += 1
+            self._publish(now, *self.last_values)
+        else:
+            self.stale = why
+            self._publish_zero(now)
+
+    # --- the answer -------------------------------------------------------------------------------------------
+    def _answer(self, stamp, pose, nu, pos, vel):
+        if not self.gate.check():  # (the simulator re-sends the state until answered)
+            self.counters['waiting_for_readers'] += 1
+            return
+        if stamp == self.last_stamp and self.last_answer is not None:
+            self.counters['repeated_answers'] += 1
+            for pub, msg in self.last_answer:
+                pub.publish(msg)
+            return
+        if self.last_stamp is not None and stamp < self.last_stamp:
+            self.get_logger().warning('state time went backwards (simulator restarted?): controller reset')
+            self.started = False
+            self.psi_prev = None
+        self._run_law(stamp, pose, nu, pos, vel)
+
+    def _run_law(self, stamp, pose, nu, pos, vel):
+        """The law at ``stamp`` (ns: the state's stamp with sync stamp, the clock's now with latest) and its
+        outputs stamped with it."""
+        t = cv.ns_to_time(stamp)
+        wait = self.cfg.node.wait_for_trajectory
+        desired = desired_at(self.desired, t, wait)
+        if desired is None:
+            if wait and not self.latest_mode:
+                self.pending = (stamp, pose, nu, pos, vel)
+                self.counters['waiting_for_trajectory'] += 1
+                self._warn('wait', f'waiting for a trajectory that covers t = {t:.3f} s', every=5.0)
+            else:
+                if wait:
+                    self.counters['waiting_for_trajectory'] += 1
+                    self._warn('wait', f'no trajectory covers t = {t:.3f} s: zero commands', every=5.0)
+                self._publish_zero(stamp)
+            return
+        q, qd = cv.state_from_messages(pose, nu, pos, vel, self.psi_prev)
+        self.psi_prev = q[2]
+        if not self.started:
+            self.ctrl.reset(q, self.seed)
+            self.started = True
+            self.counters['resets'] += 1
+        out = self.ctrl.update(t, q, qd, *desired)
+        self.counters['states'] += 1
+        self._publish(stamp, out.thrusters, out.joint_torques, out.applied_wrench)
+        period = self.cfg.node.observers_period
+        if period > 0 and t < self.next_observers_t - 1e-9:
+            return
+        self.next_observers_t = t + period
+        self.pub_wrench.publish(self.wire_wrench.encode(stamp, out.body_wrench))
+        self.pub_error.publish(self.wire_vector.encode(stamp, out.error))
+        self.pub_dist.publish(self.wire_vector.encode(stamp, out.tau_dis_hat))
+
+    def _publish(self, stamp, thrusters, torques, wrench):
+        msgs = self.outputs.encode(stamp, thrusters, torques, wrench)
+        for pub, msg in msgs:
+            pub.publish(msg)
+        self.last_stamp = stamp
+        self.last_answer = msgs
+        self.last_values = (thrusters, torques, wrench)
+        self.counters['answers'] += 1
+
+    def _publish_zero(self, stamp):
+        self.counters['zero_outputs'] += 1
+        self._publish(stamp, np.zeros(len(self.iface.thruster_names)), np.zeros(len(self.iface.joint_names)),
+                      np.zeros(3))
+
+    def _check_state_timeout(self):
+        if self.last_state_wall is None or self.timed_out or self.pending is not None:
+            return  # (pending: a state came, the wait is for a trajectory that covers it)
+        if time.monotonic() - self.last_state_wall > self.cfg.node.state_timeout:
+            self.timed_out = True
+            self.counters['state_timeouts'] += 1
+            self.get_logger().warning(f'no state for {self.cfg.node.state_timeout:g} s: zero commands')
+            if self.last_stamp is not None:
+                self._publish_zero(self.last_stamp)
+
+    def _publish_diagnostics(self):
+        self.counters['parameter_changes_refused'] = self.params.refused
+        c = dict(self.counters)
+        c.update({f'law_{k}': v for k, v in self.ctrl.stats.items()})
+        c['variant'] = self.cfg.controller.variant
+        c['sync'] = self.cfg.node.sync
+        c['joint_velocity'] = 'estimated' if self.velocity_estimated else 'measured'
+        now = self._clock_ns()
+        refused = (c['refused_odom'] + c['refused_joint_states'] + c['refused_trajectories'] + c['stale_states']
+                   + c['future_states'])
+        if self.latest_mode:
+            for key, state in (('odom_age', self.odom), ('joint_states_age', self.arm)):
+                c[key] = '' if state is None or now is None else f'{(now - state[0]) / cv.NS:.3f}'
+            stale = self.stale is not None
+            level = 1 if refused or stale else 0
+            text = 'ok' if not level else (f'state not fresh: {self.stale}' if stale else 'input refused')
+        else:
+            level = 1 if refused or self.timed_out else 0
+            text = 'ok' if not level else ('input refused' if refused else 'no state')
+        if self.velocity_estimated and not level:
+            text = 'ok (joint velocity estimated from positions)'
+        self.pub_diag.publish(cv.diagnostics_msg((now or 0) * 1e-9, f'auvms/{self.get_name()}', c, text, level))
+
+    def on_shutdown(self):
+        pass
+
+
+def main(argv=None) -> int:
+    argv = list(sys.argv if argv is None else argv)
+    usage = usage_text('controller', __doc__.strip().splitlines()[0], all_defaults(), all_docs(), TOPICS)
+    return run_node(ControllerNode, argv, usage, 'controller')
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,302 @@
+"""Offline closed loop of the general law on the compiled plant of ``auvms_sim.model`` (issue 12).
+
+    python -m auvms_control.tools.general_loop --scenario config/scenarios/bluerov2_circle.yaml [--json F]
+        [--seed N] [--duration S] [--variants V ...] [--backend fast|reference]
+
+The loop is ``auvms_control.tools.evaluate.run_closed_loop`` for any robot: the plant (``KernelPlant``: RKMK4 at
+``simulation.dt``, thrusters and motors with their lag and asymmetric saturation, the current, the constant
+disturbance, joint friction) advances with the law's output held (ZOH) for one control period; the law sees the
+measured state: a first-order sensor lag (``sensors.time_constant``, discretized per control period on the
+tangent space) plus seeded Gaussian noise on the tangent space (``sensors`` of the robot YAML: position in the
+world frame, attitude as a body rotation, body twist, joints). The controller's model is the same URDF + YAML
+with every inertial and hydrodynamic parameter times ``controller.model_scale`` (``task.controller_model``).
+
+Desired motion: ``auvms_control.trajectory.planner.Trajectory`` (the planar circle with its smooth start and stop) in the
+horizontal plane through the initial end effector; mu_d's z (free flyer) stays at the initial end effector's.
+
+Figures (``auvms_control.tools.evaluate.tracking_metrics``): RMS and max of the true |mu_d - mu| after 10 s, the time
+after which it stays below 1 cm, max |[applied body wrench, joint torques]|, and for the estimator variants the
+relative RMS error of tau_dis_hat against the lumped task-space disturbance tau_dis = M_mu_hat mu_ddot +
+N_mu_hat - J_bar^T tau_cmd evaluated noise-free on the true state with the actual (lagged) actuator forces.
+
+The scenario file: see config/scenarios/bluerov2_circle.yaml. A robot YAML (config/bluerov2_heavy_arm.yaml) is
+accepted as well and runs the built-in scenario (``DEFAULT_SCENARIO``, the same numbers) on that robot.
+"""
+from __future__ import annotations
+
+import argparse
+import copy
+import json
+import math
+import os
+import sys
+import time
+
+import numpy as np
+import pinocchio as pin
+import yaml
+
+from auvms_sim.common.params import ParamError
+from auvms_sim.model import dynamics as D
+from auvms_sim.model import kernel as Kn
+from auvms_sim.model.description import load_description
+
+from auvms_control.law.general.law import VARIANTS, GeneralLaw, law_params
+
+# The issue-12 scenario (config/scenarios/bluerov2_circle.yaml holds the same numbers, with comments).
+DEFAULT_SCENARIO = {
+    'environment': {'current': [0.2, 0.0, 0.0],
+                    'disturbance': {'vehicle_wrench': [2.0, 1.0, 0.0, 0.0, 0.0, 0.2],
+                                    'joint_torques': [0.05, 0.05, 0.05, 0.0]}},
+    'initial': {'position': [0.0, 0.0, -2.0], 'rpy': [0.0, 0.0, 0.0], 'joints': [0.0, 0.5, -1.0, 0.0]},
+    'simulation': {'dt': 0.001, 'seed': 1, 'duration': 30.0, 'backend': 'fast'},
+    'trajectory': {'mode': 'circle', 'radius': 0.3, 'period': 30.0, 'direction': 'ccw',
+                   'start_angle': -math.pi / 2, 'laps': 1.0, 'smooth_time': 2.0},
+    'controller': {'variant': 'paper_nullspace', 'rate': 200.0, 'model_scale': 0.8,
+                   'gamma': 2.0, 'kc': 3.0, 'ko': 40.0, 'pid_kp': 400.0, 'pid_ki': 400.0, 'pid_kd': 100.0,
+                   'integral_limit': 0.05, 'estimate_limit': 200.0, 'initial_estimate': 5.0,
+                   'posture': [0.0, 0.5, -1.0, 0.0], 'attitude': [0.0, 0.0],
+                   'nullspace_stiffness': {'position': 4.0, 'attitude': 16.0, 'joints': 16.0},
+                   'nullspace_damping': {'position': 4.0, 'attitude': 8.0, 'joints': 8.0},
+                   'nullspace_integral': {'position': 1.0, 'attitude': 4.0, 'joints': 4.0},
+                   'nullspace_integral_limit': 0.2},
+}
+SECTIONS = ('robot', 'environment', 'initial', 'simulation', 'trajectory', 'controller')
+
+
+def _merge(base: dict, over: dict) -> dict:
+    out = copy.deepcopy(base)
+    for k, v in (over or {}).items():
+        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else copy.deepcopy(v)
+    return out
+
+
+def load_scenario(path: str) -> dict:
+    """A scenario mapping with ``robot`` an absolute path: from a scenario file (its keys over the defaults),
+    or a robot YAML (the defaults on that robot)."""
+    path = os.path.abspath(path)
+    try:
+        with open(path, encoding='utf-8') as fh:
+            data = yaml.safe_load(fh) or {}
+    except OSError as exc:
+        raise ParamError(os.path.basename(path), f'cannot read: {exc}') from None
+    if not isinstance(data, dict):
+        raise ParamError(os.path.basename(path), 'expected a mapping')
+    if 'bodies' in data:                      # a robot description: the built-in scenario on it
+        return {**copy.deepcopy(DEFAULT_SCENARIO), 'robot': path}
+    for k in data:
+        if k not in SECTIONS:
+            raise ParamError(k, f'unknown section (known: {", ".join(SECTIONS)})')
+    if 'robot' not in data:
+        raise ParamError('robot', 'missing: the robot YAML (relative to the scenario file)')
+    scn = _merge(DEFAULT_SCENARIO, {k: v for k, v in data.items() if k != 'robot'})
+    robot = data['robot']
+    scn['robot'] = robot if os.path.isabs(robot) else os.path.normpath(os.path.join(os.path.dirname(path), robot))
+    return scn
+
+
+# --- sensors ---------------------------------------------------------------------------------------------------
+
+class Sensors:
+    """First-order lag (per control period, on the tangent space) + seeded Gaussian noise on the tangent space."""
+
+    def __init__(self, model: D.RobotModel, period: float, seed: int):
+        s = model.desc.sensors
+        self.model = model
+        self.rng = np.random.default_rng(seed)
+        nv, r = model.nv, model.root_nv
+        self.std_q, self.std_v = np.zeros(nv), np.zeros(nv)
+        if model.root == 'free_flyer':
+            self.std_q[:3], self.std_q[3:6], self.std_v[:6] = s.position_noise, s.attitude_noise, s.velocity_noise
+        elif model.root == 'planar':
+            self.std_q[:2], self.std_q[2] = s.position_noise[:2], s.attitude_noise[2]
+            self.std_v[:2], self.std_v[2] = s.velocity_noise[:2], s.velocity_noise[5]
+        self.std_q[r:], self.std_v[r:] = s.joint_position_noise, s.joint_velocity_noise
+        self.alpha = 1.0 - math.exp(-period / s.time_constant) if s.time_constant > 0 else 1.0
+        self.q = self.v = None
+
+    def measure(self, q, v):
+        m = self.model
+        if self.q is None:
+            self.q, self.v = np.array(q, float), np.array(v, float)
+        else:
+            self.q = pin.integrate(m.pin, self.q, self.alpha * pin.difference(m.pin, self.q, q))
+            self.v = self.v + self.alpha * (v - self.v)
+        nq = self.std_q * self.rng.standard_normal(m.nv)
+        nv = self.std_v * self.rng.standard_normal(m.nv)
+        if m.root == 'free_flyer':   # world position noise -> body-frame increment
+            R = pin.Quaternion(self.q[3:7]).toRotationMatrix()
+            nq[:3] = R.T @ nq[:3]
+        return pin.integrate(m.pin, self.q, nq), self.v + nv
+
+
+# --- the loop --------------------------------------------------------------------------------------------------
+
+def _truth_description(scn):
+    desc = load_description(scn['robot'])
+    env = scn.get('environment') or {}
+    dist = env.get('disturbance') or {}
+    ch = {}
+    if 'current' in env:
+        ch['current'] = env['current']
+    if 'vehicle_wrench' in dist:
+        ch['vehicle_wrench'] = dist['vehicle_wrench']
+    if 'joint_torques' in dist:
+        ch['joint_torques'] = dist['joint_torques']
+    return desc.replace_environment(**ch) if ch else desc
+
+
+def initial_state(model: D.RobotModel, init: dict):
+    q = model.neutral()
+    r = model.root_nv
+    if model.root == 'free_flyer':
+        q[:3] = init.get('position', [0.0, 0.0, 0.0])
+        q[3:7] = pin.Quaternion(pin.rpy.rpyToMatrix(*init.get('rpy', [0.0, 0.0, 0.0]))).coeffs()
+        q[7:] = init.get('joints', q[7:])
+    elif model.root == 'planar':
+        q[:2] = init.get('position', [0.0, 0.0])[:2]
+        q[2] = init.get('rpy', [0.0, 0.0, 0.0])[2]
+        q[3:] = init.get('joints', q[3:])
+    else:
+        q[r:] = init.get('joints', q[r:])
+    v = np.array(init.get('velocity', np.zeros(model.nv)), float)
+    return q, v
+
+
+def run_closed_loop(scenario, variant: str | None = None, duration: float | None = None, seed: int | None = None,
+                    backend: str | None = None, disturbance_reference: bool = True) -> dict:
+    """Plant + general law + trajectory; returns the series and their ``metrics`` (module docstring).
+    scenario: a path or a mapping from ``load_scenario``."""
+    from auvms_control.tools.evaluate import tracking_metrics
+    from auvms_control.trajectory.planner import Trajectory, trajectory_params
+
+    scn = load_scenario(scenario) if isinstance(scenario, str) else scenario
+    sim = scn['simulation']
+    cdata = dict(scn['controller'])
+    if variant is not None:
+        cdata['variant'] = variant
+    lp = law_params(cdata)
+    seed = int(sim.get('seed', 1) if seed is None else seed)
+    duration = float(sim.get('duration', 30.0) if duration is None else duration)
+    backend = backend or sim.get('backend', 'fast')
+    dt = float(sim.get('dt', 0.001))
+
+    desc = _truth_description(scn)
+    truth = D.RobotModel(desc)
+    plant = Kn.KernelPlant(truth, dt)
+    q0, v0 = initial_state(truth, scn.get('initial') or {})
+    plant.reset(q0, v0)
+    law = GeneralLaw(lp, desc, backend, q0=q0, seed=seed)
+    sub = max(1, round(1.0 / (lp.rate * dt)))
+    period = sub * dt
+    sensors = Sensors(truth, period, seed)
+    n = int(math.floor(duration / period + 1e-9)) + 1
+    times = np.arange(n) * period
+
+    tp = trajectory_params({'trajectory': scn['trajectory']}, require_all=False)
+    mu0 = D.end_effector(truth, truth.createData(), q0)
+    m = law.m
+    traj = Trajectory(tp, mu0[:2])
+    p2, v2, a2 = traj.sample_many(times)
+    mu_d, mud_d, mudd_d = np.zeros((n, m)), np.zeros((n, m)), np.zeros((n, m))
+    mu_d[:, :2], mud_d[:, :2], mudd_d[:, :2] = p2, v2, a2
+    if m == 3:
+        mu_d[:, 2] = mu0[2]
+
+    meas_q, meas_v = sensors.measure(plant.q, plant.v)
+    law.reset(meas_q, seed)
+    ttask = law.task                        # the controller's model: for tau_dis (noise-free, true state)
+    est = lp.has_estimator and disturbance_reference
+    nth, nj = truth.B.shape[1], len(truth.joint_v)
+    S = {k: np.zeros((n, w)) for k, w in (('mu', m), ('error', m), ('error_measured', m), ('thrusters', nth),
+                                          ('joint_torques', nj), ('tau_dis_hat', m), ('tau_dis', m),
+                                          ('q', truth.nq))}
+    S['control_norm'] = np.zeros(n)
+    S['saturated'] = np.zeros(n, bool)
+    tdata = truth.createData()
+    vdot = np.empty(truth.nv)
+    wall = time.perf_counter()
+    for k in range(n):
+        out = law.update(times[k], meas_q, meas_v, mu_d[k], mud_d[k], mudd_d[k])
+        q, v = plant.q, plant.v
+        mu = D.end_effector(truth, tdata, q)[:m]
+        S['mu'][k], S['error'][k], S['error_measured'][k] = mu, mu_d[k] - mu, out.error
+        S['thrusters'][k], S['joint_torques'][k], S['tau_dis_hat'][k] = out.thrusters, out.joint_torques, \
+            out.tau_dis_hat
+        S['control_norm'][k] = float(np.linalg.norm(np.concatenate([out.applied_wrench, out.joint_torques])))
+        S['q'][k], S['saturated'][k] = q, out.saturated
+        if est:
+            Kn.forward_dynamics(q, v, plant.thrust, plant.joint_torque, plant.K, plant.added, vdot)
+            tm = ttask.evaluate(q, v, with_mdot=False)
+            tau_cmd = tm['Jv'].T @ (law.allocation.B @ out.thrusters)
+            tau_cmd[truth.joint_v] += out.joint_torques
+            S['tau_dis'][k] = tm['M_mu'] @ (tm['J'] @ vdot + tm['jdqd']) + tm['N_mu'] - tm['J_bar'].T @ tau_cmd
+        if k + 1 < n:
+            plant.advance(out.thrusters, out.joint_torques, sub)
+            if not (np.isfinite(plant.q).all() and np.isfinite(plant.v).all()):
+                raise FloatingPointError(f'plant diverged at t = {times[k + 1]:.3f} s ({lp.variant})')
+            meas_q, meas_v = sensors.measure(plant.q, plant.v)
+    wall = time.perf_counter() - wall
+    metrics = tracking_metrics(times, S['error'], S['control_norm'], S['tau_dis_hat'] if est else None,
+                               S['tau_dis'] if est else None)
+    metrics.update({'duration_s': float(times[-1]), 'seed': seed, 'rate_hz': lp.rate,
+                    'held_outputs': law.stats['held'], 'saturated_updates': law.stats['saturated'],
+                    'wall_s': wall, 'real_time_factor': float(times[-1] / wall) if wall > 0 else None})
+    if not est:
+        S.pop('tau_dis')
+    return {'t': times, 'mu_d': mu_d, **S, 'metrics': metrics, 'variant': lp.variant, 'law': law}
+
+
+def evaluate(scenario_path: str, seed: int | None = None, duration: float | None = None,
+             variants=VARIANTS, backend: str | None = None, log=None) -> dict:
+    """{variant: metrics} of the general closed loop for ``variants`` (default the paper's four)."""
+    scn = load_scenario(scenario_path)
+    unknown = [v for v in variants if v not in VARIANTS]
+    if unknown:
+        raise ParamError('variants', f'unknown variant {unknown[0]!r} (known: {", ".join(VARIANTS)})')
+    results = {}
+    for v in variants:
+        r = run_closed_loop(scn, v, duration, seed, backend)
+        results[v] = r['metrics']
+        if log is not None:
+            m = r['metrics']
+            rms = m['rms_error_m'] * 1e3 if m['rms_error_m'] is not None else float('nan')
+            print(f'general loop: {v}: rms {rms:.3f} mm, {m["wall_s"]:.1f} s wall', file=log, flush=True)
+    return results
+
+
+def format_table(results: dict) -> str:
+    from auvms_control.tools.evaluate import format_table as planar_table
+    return planar_table(results)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog='python -m auvms_control.tools.general_loop', description=__doc__.split('\n')[0])
+    ap.add_argument('--scenario', default=os.path.join(os.path.dirname(__file__), '..', '..', 'config', 'scenarios',
+                                                       'bluerov2_circle.yaml'))
+    ap.add_argument('--seed', type=int, default=None)
+    ap.add_argument('--duration', type=float, default=None)
+    ap.add_argument('--variants', nargs='+', default=list(VARIANTS))
+    ap.add_argument('--backend', choices=('fast', 'reference'), default=None)
+    ap.add_argument('--json', metavar='FILE', default=None)
+    args = ap.parse_args(argv)
+    try:
+        results = evaluate(args.scenario, args.seed, args.duration, args.variants, args.backend, log=sys.stderr)
+    except ParamError as exc:
+        print(f'error: {exc}', file=sys.stderr)
+        return 2
+    print(format_table(results))
+    m = results.get('paper_nullspace')
+    if m is not None and m['rms_error_m'] is not None:
+        ok = m['rms_error_m'] <= 5e-3
+        print(f'target, paper_nullspace: rms after 10 s {m["rms_error_m"] * 1e3:.3f} mm <= 5 mm '
+              f'({"ok" if ok else "MISSED"})')
+    if args.json:
+        with open(args.json, 'w', encoding='utf-8') as fh:
+            json.dump(results, fh, indent=2)
+            fh.write('\n')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,310 @@
+"""What the auvms nodes share: typed parameters declared from the dataclasses, QoS of the topic contract, and a
+``main`` that handles ``--help`` without ROS and exits cleanly on SIGINT/SIGTERM.
+
+Parameters: every field of the node's parameter dataclasses becomes a ROS parameter with its dotted name
+(``model.vehicle.mass``), its default and its doc as the description, so ``--params-file config/auvms.yaml`` sets
+them. Values are checked by the same ``from_dict`` as the offline tools: at start (a bad value ends the node
+with exit code 2 and a message naming the key) and on every change (refused with the ParamError text).
+Parameters that the node cannot change while running are refused with that reason.
+"""
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import os
+import time
+import re
+import sys
+from typing import Callable, Iterable
+
+from auvms_sim.common.params import ParamError, _TYPES, flatten, unflatten
+
+EXIT_BAD_PARAMS = 2
+
+
+# --- parameter tables (no rclpy) ----------------------------------------------------------------------------------
+
+def field_docs(cls, prefix: str = '') -> dict:
+    """{dotted name: doc} of every leaf field of parameter dataclass ``cls``."""
+    out = {}
+    for f in dataclasses.fields(cls):
+        sub = f.type if not isinstance(f.type, str) else _TYPES.get(f.type)
+        if sub is not None and dataclasses.is_dataclass(sub):
+            out.update(field_docs(sub, f'{prefix}{f.name}.'))
+        else:
+            out[f'{prefix}{f.name}'] = f.metadata.get('doc', '')
+    return out
+
+
+def defaults_of(obj, prefix: str = '') -> dict:
+    """{dotted name: value} of a parameter dataclass instance, ROS-typed (lists of floats stay floats)."""
+    flat = flatten(dataclasses.asdict(obj), prefix)
+    return {k: _ros_value(v) for k, v in flat.items()}
+
+
+def _ros_value(v):
+    if isinstance(v, (list, tuple)):
+        return [float(x) for x in v]
+    return v
+
+
+def plain(value):
+    """A ROS parameter value as plain Python (array.array -> list)."""
+    if isinstance(value, (str, bytes, bool, int, float)) or value is None:
+        return value
+    try:
+        return list(value)
+    except TypeError:
+        return value
+
+
+def usage_text(prog: str, summary: str, params: dict, docs: dict, topics: Iterable[str]) -> str:
+    lines = [f'usage: {prog} [-h] [--ros-args --params-file FILE -p NAME:=VALUE -r FROM:=TO ...]', '',
+             summary, '', 'topics (relative, remappable with -r):']
+    lines += [f'  {t}' for t in topics]
+    lines += ['', 'parameters (defaults; a ROS params file such as config/auvms.yaml sets them):']
+    for k, v in params.items():
+        doc = docs.get(k, '')
+        lines.append(f'  {k} = {v!r}' + (f'   # {doc}' if doc else ''))
+    return '\n'.join(lines) + '\n'
+
+
+def wants_help(argv) -> bool:
+    """-h/--help among the node's own arguments (before any --ros-args)."""
+    for a in argv[1:]:
+        if a == '--ros-args':
+            return False
+        if a in ('-h', '--help'):
+            return True
+    return False
+
+
+# --- rclpy side ---------------------------------------------------------------------------------------------------
+
+class TypedParameters:
+    """A flat set of ROS parameters on ``node`` validated as a whole by ``build(nested_dict)``.
+
+    build: returns the typed object(s) or raises ParamError. frozen(name) -> reason or None: a reason refuses any
+    change of that parameter at runtime. on_change(obj, changed_names) is called after an accepted change.
+    owned: prefixes of the sections this node reads whole (``'model.'``): a parameter given for the node (params
+    file, -p) under one of them that the node does not declare is a misspelt key, refused (ParamError) rather
+    than silently ignored as ROS would. Sections other nodes read from the same shared file are not owned.
+    """
+
+    def __init__(self, node, defaults: dict, docs: dict, build: Callable[[dict], object],
+                 frozen: Callable[[str], str | None] = lambda name: None,
+                 on_change: Callable[[object, set], None] | None = None, owned: Iterable[str] = ()):
+        from rcl_interfaces.msg import ParameterDescriptor
+        self.node = node
+        self.names = list(defaults)
+        self.build = build
+        self.frozen = frozen
+        self.on_change = on_change
+        self.refused = 0
+        for name, default in defaults.items():
+            # dynamic_typing: 125 for 125.0 or a list of ints is accepted and checked by from_dict, whose
+            # message names the key, rather than refused by rclpy with a type mismatch.
+            node.declare_parameter(name, default, ParameterDescriptor(
+                name=name, description=docs.get(name, ''), dynamic_typing=True))
+        owned = tuple(owned)
+        known = set(self.names)
+        for name in sorted(getattr(node, '_parameter_overrides', {})):
+            if name.startswith(owned) and name not in known:
+                close = difflib.get_close_matches(name, self.names, 1)
+                raise ParamError(name, 'unknown key' + (f' (did you mean {close[0]}?)' if close else ''))
+
+    def values(self) -> dict:
+        return {n: plain(self.node.get_parameter(n).value) for n in self.names}
+
+    def current(self):
+        """The typed object of the current values; ParamError if one is bad (checked at start)."""
+        return self.build(unflatten(self.values()))
+
+    def watch(self):
+        """Start validating changes (after the start check, so declare-time values are not checked twice)."""
+        self.node.add_on_set_parameters_callback(self._on_set)
+        self.node.add_post_set_parameters_callback(self._post_set)
+
+    def _on_set(self, params):
+        from rcl_interfaces.msg import SetParametersResult
+        mine = [p for p in params if p.name in self.names]
+        if not mine:
+            return SetParametersResult(successful=True)
+        values = self.values()
+        changed = set()
+        for p in mine:
+            v = plain(p.value)
+            if v != values[p.name]:
+                changed.add(p.name)
+            values[p.name] = v
+        try:
+            self.build(unflatten(values))
+            for name in sorted(changed):
+                reason = self.frozen(name)
+                if reason:
+                    raise ParamError(name, reason)
+        except ParamError as exc:
+            self.refused += 1
+            self.node.get_logger().warning(f'parameter change refused: {exc}')
+            return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
+
+    def _post_set(self, params):
+        mine = {p.name for p in params if p.name in self.names}
+        if mine and self.on_change is not None:
+            self.on_change(self.current(), mine)
+
+
+def start_only_reason(name: str, built: str, node: str) -> str | None:
+    """Why parameter ``name`` of the simulator or controller cannot change while the node runs (None: it can):
+    the model sections (``built`` is made from them at start: restart ``node``), the control rate and the QoS
+    depth."""
+    from auvms_sim.common.params import PLANT_SECTIONS
+    if name.split('.', 1)[0] in PLANT_SECTIONS:
+        return f'cannot change at runtime: {built} is built from it at start (restart the {node})'
+    if name == 'controller.rate':
+        return 'cannot change at runtime: the control period is fixed for a run'
+    if name == 'qos_depth':
+        return 'cannot change at runtime: the topics are created with it at start'
+    return None
+
+
+class ReaderGate:
+    """Holds a node's first output until every one of its publishers has ``wanted`` matched subscriptions, counted
+    on the writer's side (``get_subscription_count``).
+
+    Why the writer's side: a reliable volatile writer delivers every sample published after it matched a reader
+    (while its history holds it), whenever the reader's side of the match completes; what it publishes before that
+    is lost for that reader. The launcher sets ``wanted`` to the observers started before the loop (the recorder, a
+    monitor), so that the bag holds the first sample of every topic. 0: no wait."""
+
+    def __init__(self, node, publishers, wanted: int):
+        self.node, self.publishers, self.wanted = node, list(publishers), int(wanted)
+        self.open = self.wanted <= 0
+        self.since = time.monotonic()
+        self._said = False
+
+    def check(self) -> bool:
+        if self.open:
+            return True
+        counts = [p.get_subscription_count() for p in self.publishers]
+        if all(c >= self.wanted for c in counts):
+            self.open = True
+            self.node.get_logger().info(f'every publisher has {self.wanted} matched reader(s) '
+                                        f'(after {time.monotonic() - self.since:.2f} s): output starts')
+        elif not self._said and time.monotonic() - self.since > 5.0:
+            self._said = True
+            short = [p.topic_name for p, c in zip(self.publishers, counts) if c < self.wanted]
+            self.node.get_logger().warning(f'waiting for {self.wanted} reader(s) of {", ".join(short)} '
+                                           '(wait_for_subscribers)')
+        return self.open
+
+
+def make_executor(context=None):
+    """rclpy's EventsExecutor when AUVMS_EXECUTOR is not 'single' (several times less overhead per callback than
+    the SingleThreadedExecutor, which rebuilds its wait set each time), else the SingleThreadedExecutor.
+    Driven with spin_once in a loop (never spin(): on a shut-down context the EventsExecutor's spin() does not
+    return)."""
+    import os
+    from rclpy.executors import SingleThreadedExecutor
+    if os.environ.get('AUVMS_EXECUTOR', 'events') != 'single':
+        try:
+            from rclpy.experimental import EventsExecutor
+            return EventsExecutor(context=context)
+        except ImportError:
+            pass
+    return SingleThreadedExecutor(context=context)
+
+
+def ros_init_problem(argv) -> str | None:
+    """Why rclpy cannot start with ``argv``: a --params-file that does not exist, or rcl's own reason (a file that
+    is not a ROS parameter file, a bad ROS argument), without its C source locations. None: rclpy is initialized
+    (signal handlers: ours, see run_node)."""
+    import rclpy
+    from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+    from rclpy.signals import SignalHandlerOptions
+    for flag, path in zip(argv, argv[1:]):
+        if flag == '--params-file' and not os.path.isfile(path):
+            return f'--params-file {path}: no such file'
+    try:
+        rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    except _rclpy.RCLError as exc:
+        reason = re.sub(r', at [^,]+:\d+', '', str(exc))
+        if 'ros__parameters' in reason:
+            reason += (' (a node reads a ROS 2 parameter file, "/**: ros__parameters: ..."; a scenario that '
+                       '`extends` another goes through the launcher or auvms demo, which resolve it)')
+        return reason
+    return None
+
+
+def sim_time_args(argv):
+    """argv with ``use_sim_time:=true`` given first, so that the user's own -p use_sim_time wins."""
+    return [argv[0], '--ros-args', '-p', 'use_sim_time:=true', '--', *argv[1:]]
+
+
+def run_node(make_node: Callable[[], object], argv=None, usage: str = '', prog: str = 'node',
+             sim_time: bool = False) -> int:
+    """Run a node until it says it is finished (``node.finished``) or SIGINT/SIGTERM; return the exit code.
+
+    ``--help`` prints ``usage`` and returns 0 without starting ROS. A ParamError while making the node
+    (bad parameter at start) prints '<prog>: bad parameter <key>: <reason>' and returns 2, as does a params file
+    that cannot be read ('<prog>: cannot start: <reason>'). ``sim_time``: the node runs on /clock unless the
+    command line says otherwise.
+    """
+    argv = list(sys.argv if argv is None else argv)
+    if wants_help(argv):
+        sys.stdout.write(usage)
+        return 0
+    if sim_time:
+        argv = sim_time_args(argv)
+    import gc
+    import signal
+    import time
+
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+
+    # Our own SIGINT/SIGTERM handlers: they only ask the loop to stop, so the context is still valid while the
+    # node says goodbye (rclpy's would shut it down first and the last log lines would fail to reach /rosout).
+    stop = []
+    problem = ros_init_problem(argv)
+    if problem:
+        print(f'{prog}: cannot start: {problem}', file=sys.stderr)
+        return EXIT_BAD_PARAMS
+    previous = {sig: signal.signal(sig, lambda signum, frame: stop.append(signum))
+                for sig in (signal.SIGINT, signal.SIGTERM)}
+    node = None
+    code = 0
+    try:
+        try:
+            node = make_node()
+        except ParamError as exc:
+            print(f'{prog}: bad parameter {exc.key}: {exc.reason}', file=sys.stderr)
+            return EXIT_BAD_PARAMS
+        executor = make_executor()
+        executor.add_node(node)
+        # Everything made at start (modules, compiled kernels, the node) is never garbage: out of the collector's
+        # sight, a full collection no longer walks it (a pause of milliseconds in the loop otherwise).
+        gc.collect()
+        gc.freeze()
+        while rclpy.ok() and not node.finished and not stop:
+            executor.spin_once(timeout_sec=0.1)
+        if node.finished and not stop:
+            # Let reliable writers hand over the last messages before the process (and its writers) go.
+            end = time.monotonic() + getattr(node, 'linger', 0.3)
+            while rclpy.ok() and time.monotonic() < end and not stop:
+                executor.spin_once(timeout_sec=0.05)
+        code = int(getattr(node, 'exit_code', 0))
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            try:
+                node.on_shutdown()
+            except Exception as exc:  # noqa: BLE001 - a shutdown report must not turn into a traceback
+                print(f'{prog}: error at shutdown: {exc}', file=sys.stderr)
+            node.destroy_node()
+        rclpy.try_shutdown()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    return code

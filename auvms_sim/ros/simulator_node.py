@@ -1,0 +1,564 @@
+"""The ``simulator`` node: the AUVMS plant (auvms_sim.plant.plant) on ROS 2 topics. It owns /clock.
+
+Modes (parameter ``mode``):
+
+* ``lockstep``: the simulator advances one control period (1 / controller.rate; the plant integrates at
+  simulation.dt inside) only when both commands stamped with the current state's stamp have arrived, then
+  publishes the new state. As fast as the machine allows and deterministic: the same seed gives the same state
+  stream. If no answer comes within ``lockstep_timeout`` wall seconds the current state is published again (a
+  lost message, or a controller started late, cannot deadlock the loop).
+* ``free_run``: a wall timer advances one control period every 1 / (controller.rate * real_time_factor) s with
+  the latest commands; a command older than ``command_timeout`` s of sim time is replaced by zero (said once).
+
+Command conventions (``thruster_command_type``, ``joint_command_type``; conversions.Interface), as the
+controller's: JointState effort on ``cmd/thrusters`` / ``cmd/joint_torques`` (the default; the only one with
+the stamp lockstep needs), Float64MultiArray on the same names (ros2_control forward command controllers), one
+Float64 per thruster on ``thruster_topics`` (default ``cmd/thrusters/<name>``; Gazebo's thruster plugin), or a
+body wrench (WrenchStamped in base_frame) on ``cmd/wrench``, which the simulator allocates to its thrusters with
+the least-squares pseudo-inverse of its thruster matrix B (f = B^+ [X, Y, N], then clamped: the minimum-norm
+thrust that makes the wrench; auvms_sim does not use the controller's allocation, which depends on the
+controller package). The conventions without a stamp (Float64, Float64MultiArray) need ``mode: free_run``: a
+command counts as answering the current state and its age starts when it arrives; with float64_per_thruster the
+thrusters time out together (the oldest of their latest values counts). Names and frames of every topic:
+``joint_names``, ``thruster_names``, ``world_frame``, ``base_frame``.
+
+Commands are refused (never integrated) when they are not finite, have the wrong length, unknown or missing names,
+another frame (wrench) or a bad stamp; stamped after the current state (``future_commands``), or before it
+(lockstep) / older than ``command_timeout`` (free run) (``stale_commands``). Values beyond the actuator limits are
+clamped (``clamped_commands``). Each is counted on /diagnostics with a throttled warning.
+``ground_truth/thrusters`` carries the applied thrust. With ``duration`` > 0 (sim s) the node stops cleanly
+(exit 0) once the simulated time reaches it.
+"""
+from __future__ import annotations
+
+import math
+import sys
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Odometry
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+from geometry_msgs.msg import WrenchStamped
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64, Float64MultiArray
+from visualization_msgs.msg import MarkerArray
+
+from auvms_sim.wire import cdr
+from auvms_sim.common import topics
+from auvms_sim.wire import conversions as cv
+from auvms_sim.ros.latency import LatencyMeter
+from auvms_sim.plant.lockstep import FUTURE, STALE, LockstepScheduler
+from auvms_sim.ros.nodeutil import ReaderGate, TypedParameters, defaults_of, field_docs, run_node, start_only_reason, usage_text
+from auvms_sim.common.params import DEFAULT_CONTROL_RATE, PLANT_SECTIONS, ParamError, PlantParams, _f, _i, _s, from_dict
+from auvms_sim.plant.plant import Plant
+
+NODE_NAME = 'simulator'
+MODES = ('lockstep', 'free_run')
+
+
+@dataclass
+class SimulatorNodeParams:
+    """The simulator node's own parameters (top-level ROS names)."""
+    mode: str = _s('lockstep', MODES, 'lockstep: advance on command; free_run: advance on a wall timer')
+    real_time_factor: float = _f(1.0, 'pos', 'free_run: sim seconds per wall second')
+    command_timeout: float = _f(0.5, 'pos', 'free_run: sim s without a command after which it is zeroed')
+    duration: float = _f(0.0, 'nonneg', 'sim s after which the node stops (exit 0); 0 = run until stopped')
+    # Shorter than the controller's state_timeout (0.5 s): while the simulator lives, a controller whose answer
+    # was lost keeps getting the state re-sent and never takes the simulator for gone (its zero output would then
+    # answer the same stamp a second time).
+    lockstep_timeout: float = _f(0.2, 'pos', 'lockstep: wall s without an answer before the state is re-sent '
+                                             '(keep it below the controller state_timeout)')
+    markers_period: float = _f(0.1, 'nonneg', 'sim s between MarkerArray messages; 0 = none')
+    # Every message costs each of its readers a wake-up (tens of µs of CPU on both sides): the topics that only
+    # observers read can come less often than the states (auvms bench measures what that buys in lockstep).
+    ground_truth_period: float = _f(0.0, 'nonneg', 'sim s between ground_truth/* messages; 0 = with every state '
+                                                   '(four messages a period: a large part of its cost)')
+    pose_period: float = _f(0.0, 'nonneg', 'sim s between end_effector/pose messages; 0 = with every state')
+    clock_period: float = _f(0.0, 'nonneg', 'sim s between /clock messages; 0 = with every state (keep it well '
+                                            'below the controller stamp_tolerance, 1 s)')
+    diagnostics_period: float = _f(1.0, 'pos', 'wall s between /diagnostics messages')
+    # 500 = 2.5 s at 200 Hz: a recorder starved of CPU for a moment (another node starting on a 2-core machine)
+    # must not lose states; a reliable keep-last writer overwrites what a slow reader has not yet taken.
+    wait_for_subscribers: int = _i(0, 'nonneg', 'publish nothing until every publisher has this many matched '
+                                                'readers (the launcher: the observers started first, so that a '
+                                                'recorder gets the first state); 0 = at once')
+    qos_depth: int = _i(500, 'pos', 'keep-last depth of the publishers and subscriptions (observers that fall '
+                                    'behind by more than this lose messages)')
+
+
+def _controller_rate_default() -> float:
+    return DEFAULT_CONTROL_RATE
+
+
+@dataclass
+class SimulatorConfig:
+    plant: PlantParams
+    node: SimulatorNodeParams
+    rate: float
+    substeps: int   # plant steps per control period
+    iface: cv.Interface = cv.Interface()
+
+
+def build_config(data: dict) -> SimulatorConfig:
+    """The simulator's typed configuration from a nested dict of its parameters; ParamError if one is bad."""
+    plant = from_dict(PlantParams, {k: data[k] for k in PLANT_SECTIONS if k in data})
+    node = from_dict(SimulatorNodeParams, {k: data[k] for k in data if k in SimulatorNodeParams.__annotations__})
+    rate = data.get('controller', {}).get('rate', _controller_rate_default())
+    rate = from_dict(_Rate, {'rate': rate}, 'controller.').rate
+    iface = cv.interface_from_dict(data, len(plant.thrusters.x))
+    bad = iface.unstamped_command()
+    if node.mode == 'lockstep' and bad:
+        raise ParamError('mode', f'lockstep advances on commands stamped with the current state, and {bad} has no '
+                                 f'stamp: use mode free_run, or joint_state (thrusters: joint_state or wrench)')
+    return SimulatorConfig(plant, node, rate, control_substeps(rate, plant.simulation.dt), iface)
+
+
+@dataclass
+class _Rate:
+    rate: float = _f(DEFAULT_CONTROL_RATE, 'pos', 'Hz')
+
+
+def control_substeps(rate: float, dt: float) -> int:
+    """Plant steps per control period; the period must be a whole number of steps (else ParamError)."""
+    n = 1.0 / (rate * dt)
+    k = int(round(n))
+    if k < 1 or abs(n - k) > 1e-6 * max(1.0, n):
+        raise ParamError('controller.rate', f'the control period 1/rate = {1.0 / rate:g} s must be a whole '
+                         f'number (>= 1) of simulation steps (simulation.dt = {dt:g} s)')
+    return k
+
+
+def frozen_reason(name: str) -> str | None:
+    if name in cv.INTERFACE_KEYS:
+        return 'cannot change at runtime: the topics are made with it at start (restart the simulator)'
+    return start_only_reason(name, 'the plant', 'simulator')
+
+
+def all_defaults() -> dict:
+    d = defaults_of(PlantParams())
+    d['controller.rate'] = _controller_rate_default()
+    d.update(defaults_of(SimulatorNodeParams()))
+    d.update(cv.INTERFACE_DEFAULTS)
+    return d
+
+
+def all_docs() -> dict:
+    d = field_docs(PlantParams)
+    d['controller.rate'] = 'Hz, control rate: the simulator advances 1/rate per command'
+    d.update(field_docs(SimulatorNodeParams))
+    d.update(cv.INTERFACE_DOCS)
+    return d
+
+
+TOPICS = ('/clock [rosgraph_msgs/Clock] (out)', 'joint_states [sensor_msgs/JointState: joint_names] (out)',
+          'odom [nav_msgs/Odometry: world_frame, twist in base_frame] (out)',
+          'end_effector/pose [geometry_msgs/PoseStamped] (out)',
+          'ground_truth/odom, ground_truth/joint_states, ground_truth/end_effector/pose (out)',
+          'ground_truth/thrusters [sensor_msgs/JointState: applied thrust N] (out)',
+          'markers [visualization_msgs/MarkerArray] (out)', '/diagnostics [diagnostic_msgs/DiagnosticArray] (out)',
+          'cmd/thrusters [thruster_command_type joint_state: sensor_msgs/JointState effort N of thruster_names; '
+          'float64_multi_array: std_msgs/Float64MultiArray] (in)',
+          'cmd/thrusters/<name> or thruster_topics [std_msgs/Float64 N] (in, float64_per_thruster)',
+          'cmd/wrench [geometry_msgs/WrenchStamped, base_frame] (in, thruster_command_type wrench)',
+          'cmd/joint_torques [joint_command_type joint_state: sensor_msgs/JointState effort N m of joint_names; '
+          'float64_multi_array: std_msgs/Float64MultiArray] (in)')
+
+
+class SimulatorNode(Node):
+    """The simulator; see the module docstring."""
+
+    def __init__(self, **node_kwargs):
+        super().__init__(NODE_NAME, **node_kwargs)
+        self.finished = False
+        self.exit_code = 0
+        # It owns /clock: its own clock is wall time whatever a shared params file says.
+        if self.get_parameter('use_sim_time').value:
+            self.get_logger().warning('use_sim_time ignored: the simulator publishes /clock itself')
+        self.set_parameters([Parameter('use_sim_time', Parameter.Type.BOOL, False)])
+
+        self.params = TypedParameters(self, all_defaults(), all_docs(), build_config, frozen_reason,
+                                      self._on_params_changed, owned=tuple(f'{s}.' for s in PLANT_SECTIONS))
+        cfg = self.params.current()  # ParamError ends the node (exit 2) before anything is published
+        self.params.watch()
+        self.cfg = cfg
+        self.plant = Plant(cfg.plant)
+        self.model = self.plant.model
+        self.period = cfg.substeps * self.plant.dt
+        sp = cfg.plant.sensors
+        self.pose_var = [s * s for s in sp.pose_noise]
+        self.twist_var = [s * s for s in sp.velocity_noise]
+        v = cfg.plant.model.vehicle
+        self.hull = (v.length, v.width, v.height)
+        self.link_radii = list(cfg.plant.model.arm.link_radii)
+
+        qos = QoSProfile(depth=cfg.node.qos_depth, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.VOLATILE)
+        pub = self.create_publisher
+        self.pub_clock = pub(Clock, '/clock', qos)
+        self.pub_js = pub(JointState, 'joint_states', qos)
+        self.pub_odom = pub(Odometry, 'odom', qos)
+        self.pub_ee = pub(PoseStamped, 'end_effector/pose', qos)
+        self.pub_gt_odom = pub(Odometry, 'ground_truth/odom', qos)
+        self.pub_gt_js = pub(JointState, 'ground_truth/joint_states', qos)
+        self.pub_gt_ee = pub(PoseStamped, 'ground_truth/end_effector/pose', qos)
+        self.pub_gt_thr = pub(JointState, 'ground_truth/thrusters', qos)  # the applied (lagged) thrust
+        self.pub_markers = pub(MarkerArray, 'markers', qos)
+        self.pub_diag = pub(DiagnosticArray, '/diagnostics', qos)
+        iface = self.iface = cfg.iface
+        self._subscribe_commands(iface, qos)
+        # The loop's messages are written as CDR bytes (auvms_sim.wire.cdr; test_cdr.py checks them against rclpy's).
+        self.wire_odom = cdr.OdometryWriter(iface.world_frame, iface.base_frame)
+        self.wire_arm = cdr.JointStateWriter(iface.joint_names)
+        self.wire_pose = cdr.PoseWriter(iface.world_frame)
+        self.wire_thrust = cdr.JointStateWriter(iface.thruster_names, positions=False, velocities=False)
+
+        self.counters = {'steps': 0, 'plant_steps': 0, 'refused_commands': 0, 'refused_thrusters': 0,
+                         'refused_joint_torques': 0, 'stale_commands': 0, 'future_commands': 0,
+                         'clamped_commands': 0, 'lockstep_waits': 0,
+                         'command_timeouts': 0, 'plant_rejected_commands': 0, 'parameter_changes_refused': 0}
+        # The stamp rules and the lockstep schedule (auvms_sim.plant.lockstep): the latest valid command per input.
+        self.schedule = LockstepScheduler(('thrusters', 'joint_torques'))
+        self.timed_out = {'thrusters': False, 'joint_torques': False}
+        self._warned_at = {}
+        self.latency = LatencyMeter()  # state published -> both commands of its stamp received (/diagnostics)
+        self.next_due = {'clock': 0.0, 'pose': 0.0, 'truth': 0.0, 'markers': 0.0}  # sim s (_due)
+        self.wall_end = None  # wall time the duration was reached
+        self._observers_due = False  # the current state's observer topics are still to be published
+        self._resending = False      # a lockstep re-send: every topic goes out (_due)
+        self.wall_start = None
+        self.sim_start = 0.0
+
+        self.measurement = self.plant.reset()
+        self.sim_origin = self.plant.t  # command ages count from here until the first command
+        self.stamp = cv.time_to_ns(self.plant.t)
+        self._timer_free = None
+        self._timer_watchdog = None
+        self._configure_timers()
+        self.create_timer(cfg.node.diagnostics_period, self._publish_diagnostics)
+        self.get_logger().info(
+            f'{cfg.node.mode}: control period {self.period * 1e3:g} ms = {cfg.substeps} x {self.plant.dt * 1e3:g} ms'
+            + (f', {cfg.node.duration:g} s' if cfg.node.duration > 0 else '')
+            + (f', real-time factor {cfg.node.real_time_factor:g}' if cfg.node.mode == 'free_run' else ''))
+        self.gate = ReaderGate(self, [self.pub_clock, self.pub_js, self.pub_odom, self.pub_ee, self.pub_gt_odom,
+                                      self.pub_gt_js, self.pub_gt_ee, self.pub_gt_thr, self.pub_markers],
+                               cfg.node.wait_for_subscribers)
+        if self.gate.open:
+            self._publish_state()
+        else:  # the first state (and the timers' work) once the readers are matched
+            self._gate_timer = self.create_timer(0.02, self._check_gate)
+
+    def _check_gate(self):
+        if self.gate.check():
+            self.destroy_timer(self._gate_timer)
+            self._publish_state()
+
+    # --- parameters -----------------------------------------------------------------------------------------
+    def _on_params_changed(self, cfg, names):
+        self.cfg = cfg
+        self.counters['parameter_changes_refused'] = self.params.refused
+        self.get_logger().info(f'parameters changed: {", ".join(sorted(names))}')
+        self._configure_timers()
+
+    def _configure_timers(self):
+        node = self.cfg.node
+        sch = self.schedule
+        sch.lockstep, sch.resend_after = node.mode == 'lockstep', node.lockstep_timeout
+        sch.command_timeout_ns = cv.time_to_ns(node.command_timeout)
+        self._publish_observers()  # a mode change leaves no state without them
+        for attr in ('_timer_free', '_timer_watchdog'):
+            timer = getattr(self, attr)
+            if timer is not None:
+                self.destroy_timer(timer)
+                setattr(self, attr, None)
+        if node.mode == 'free_run':
+            self._timer_free = self.create_timer(self.period / node.real_time_factor, self._free_run_tick)
+        else:
+            self._timer_watchdog = self.create_timer(min(0.1, node.lockstep_timeout / 2), self._watchdog)
+        self.wall_start = None
+
+    # --- commands -------------------------------------------------------------------------------------------
+    def _warn(self, key, text, every=2.0):
+        now = time.monotonic()
+        if now - self._warned_at.get(key, -math.inf) >= every:
+            self._warned_at[key] = now
+            self.get_logger().warning(text)
+
+    def _subscribe_commands(self, iface: cv.Interface, qos):
+        """The command subscriptions of the chosen conventions. Commands in order (a queue, not only the newest): in
+        lockstep the answer of a state must be taken before anything the controller sends after it for the same
+        stamp (its zero output after a state timeout) could replace it. A backlog costs little here (free run only
+        keeps the latest; nothing is integrated per command). Raw: the bytes are read by auvms_sim.wire.cdr (a few µs;
+        an rclpy message object costs tens), then checked by the same conversions as a message object."""
+        sub = self.create_subscription
+        n_thr = len(iface.thruster_names)
+        kind = iface.thruster_command_type
+        self.cmd_topics = {'thrusters': topics.THRUSTER_TOPIC, 'joint_torques': topics.JOINT_TOPIC}
+        if kind == 'joint_state':
+            reader = cdr.CommandReader(iface.thruster_names, topics.THRUSTER_TOPIC)
+            sub(JointState, topics.THRUSTER_TOPIC, lambda d: self._on_command(d, 'thrusters', reader.read), qos, raw=True)
+        elif kind == 'float64_multi_array':
+            fa = cdr.Float64ArrayReader(n_thr, topics.THRUSTER_TOPIC)
+            sub(Float64MultiArray, topics.THRUSTER_TOPIC,
+                lambda d: self._on_command(d, 'thrusters', lambda b: (None, fa.read(b))), qos, raw=True)
+        elif kind == 'float64_per_thruster':
+            self.thruster_values = np.zeros(n_thr)          # the latest (clamped) value of each thruster
+            self.thruster_seen = [None] * n_thr             # sim time each was last received
+            names = iface.per_thruster_topics()
+            self.cmd_topics['thrusters'] = ', '.join(names)
+            for i, topic in enumerate(names):
+                sub(Float64, topic, lambda d, i=i, r=cdr.Float64Reader(topic): self._on_thruster_value(d, i, r),
+                    qos, raw=True)
+        else:  # wrench: allocated here by the least-squares pseudo-inverse of B (see the module docstring)
+            wr = cdr.WrenchReader(iface.base_frame, topics.WRENCH_TOPIC)
+            self.wrench_to_thrust = np.linalg.pinv(self.plant.B)
+            self.cmd_topics['thrusters'] = topics.WRENCH_TOPIC
+
+            def read_wrench(data):
+                stamp, w = wr.read(data)
+                return stamp, self.wrench_to_thrust @ w
+            sub(WrenchStamped, topics.WRENCH_TOPIC, lambda d: self._on_command(d, 'thrusters', read_wrench), qos,
+                raw=True)
+        if iface.joint_command_type == 'joint_state':
+            jr = cdr.CommandReader(iface.joint_names, topics.JOINT_TOPIC)
+            sub(JointState, topics.JOINT_TOPIC, lambda d: self._on_command(d, 'joint_torques', jr.read), qos, raw=True)
+        else:
+            ja = cdr.Float64ArrayReader(len(iface.joint_names), topics.JOINT_TOPIC)
+            sub(Float64MultiArray, topics.JOINT_TOPIC,
+                lambda d: self._on_command(d, 'joint_torques', lambda b: (None, ja.read(b))), qos, raw=True)
+
+    def _refused(self, key, exc):
+        self.counters['refused_commands'] += 1
+        self.counters[f'refused_{key}'] += 1
+        self._warn(key, f'command refused (not integrated): {exc} '
+                        f'[{self.counters[f"refused_{key}"]} refused so far]')
+
+    def _limit(self, key):
+        return self.cfg.plant.thrusters.max_force if key == 'thrusters' else self.cfg.plant.motors.max_torque
+
+    def _clamped(self, key, values):
+        limit = self._limit(key)
+        values, beyond = cv.clamp(values, limit)
+        if beyond:
+            self.counters['clamped_commands'] += 1
+            self._warn(f'{key}_clamp', f'{self.cmd_topics[key]}: {beyond} value(s) beyond +-{limit:g}: clamped '
+                                       f'[{self.counters["clamped_commands"]} commands clamped so far]')
+        return values
+
+    def _on_thruster_value(self, data, i, reader):
+        """float64_per_thruster: one thruster's value; the thrusters' command is the latest value of each (zero for
+        one never received), received when the oldest of them was."""
+        try:
+            value = reader.read(data)
+        except cv.MessageError as exc:
+            self._refused('thrusters', exc)
+            return
+        self.thruster_values[i] = self._clamped('thrusters', [value])[0]
+        self.thruster_seen[i] = self.plant.t
+        received = min(t for t in self.thruster_seen if t is not None)
+        self._accept_command('thrusters', self.stamp, self.thruster_values.copy(), received)
+
+    def _on_command(self, data, key, read):
+        """A command's bytes: read(data) -> (stamp ns, or None for a convention without one, values)."""
+        try:
+            stamp, values = read(data)
+        except cv.MessageError as exc:
+            self._refused(key, exc)
+            return
+        if stamp is None:  # no header: it answers the state it arrives in, its age counts from now
+            stamp = self.stamp
+        topic = self.cmd_topics[key]
+        lockstep = self.cfg.node.mode == 'lockstep'
+        verdict = self.schedule.judge(stamp)
+        if verdict == FUTURE:  # answers a state that was never published: a sender out of step, never integrated
+            self.counters['future_commands'] += 1
+            self._warn(f'{key}_future', f'{topic}: command stamped {stamp / cv.NS:.3f} s, after the current state '
+                                        f'({self.stamp / cv.NS:.3f} s): refused '
+                                        f'[{self.counters["future_commands"]} so far]')
+            return
+        if verdict == STALE:
+            # Lockstep: answers a state already left behind (e.g. a re-send). Free run: older than the timeout.
+            self.counters['stale_commands'] += 1
+            if not lockstep:
+                self._warn(f'{key}_stale', f'{topic}: command stamped {stamp / cv.NS:.3f} s answers a state older '
+                                           f'than command_timeout: refused [{self.counters["stale_commands"]} so far]')
+            return
+        self._accept_command(key, stamp, self._clamped(key, values), self.plant.t)
+
+    def _accept_command(self, key, stamp, values, received):
+        self.latency.received(stamp, key)
+        self.schedule.command(key, stamp, values, received)
+        if self.timed_out[key]:
+            self.timed_out[key] = False
+            self.get_logger().info(f'{self.cmd_topics[key]}: commands again')
+        if self.cfg.node.mode == 'lockstep':
+            self._lockstep_try_advance()
+        elif self._observers_due and self.schedule.answered():
+            # Free run: the state is answered; its observer topics go out now, in the idle rest of the period,
+            # not while the next state's answer is being computed (their readers would compete for the CPU).
+            self._publish_observers()
+
+    # --- stepping -------------------------------------------------------------------------------------------
+    def _lockstep_try_advance(self):
+        values = None if self.finished else self.schedule.take()
+        if values is not None:
+            self._advance(*values)
+
+    def _free_run_tick(self):
+        if self.finished or not self.gate.open:
+            return
+        self._publish_observers()  # of the state about to be left (see _publish_state)
+        cmds = []
+        for key, n in (('thrusters', len(self.iface.thruster_names)), ('joint_torques', len(self.iface.joint_names))):
+            topic = self.cmd_topics[key]
+            c = self.schedule.latest[key]
+            age = self.plant.t - (self.sim_origin if c is None else c.received)
+            if age > self.cfg.node.command_timeout:
+                if not self.timed_out[key]:
+                    self.timed_out[key] = True
+                    self.counters['command_timeouts'] += 1
+                    self.get_logger().warning(
+                        f'{topic}: no command for {self.cfg.node.command_timeout:g} s (sim time): actuators '
+                        'commanded to zero')
+                cmds.append(np.zeros(n))
+            else:
+                cmds.append(np.zeros(n) if c is None else c.values)
+        self._advance(*cmds)
+
+    def _advance(self, thrusters, joint_torques):
+        if self.wall_start is None:
+            self.wall_start, self.sim_start = time.monotonic(), self.plant.t
+        before = self.plant.rejected_commands
+        self.measurement, _ = self.plant.advance(thrusters, joint_torques, self.cfg.substeps)
+        self.counters['plant_rejected_commands'] += self.plant.rejected_commands - before
+        self.counters['steps'] += 1
+        self.counters['plant_steps'] += self.cfg.substeps
+        self.stamp = cv.time_to_ns(self.plant.t)
+        d = self.cfg.node.duration
+        self.finished = d > 0 and self.plant.t >= d - 0.5 * self.plant.dt  # (the last state: every topic)
+        self._publish_state()
+        if self.finished:
+            self.wall_end = time.monotonic()
+            self._publish_observers()
+            self.get_logger().info(f'duration {d:g} s reached after {self.counters["steps"]} control periods '
+                                   f'({self._real_time_factor():.1f}x real time)')
+            self._publish_diagnostics()  # the run's final figures, whatever the timer's phase
+
+    def _watchdog(self):
+        if self.finished or not self.gate.open:
+            return
+        if self.schedule.resend_due(time.monotonic()):
+            self.counters['lockstep_waits'] += 1
+            if self.counters['steps'] > 0:
+                self._warn('lockstep', f'no command for the state at t = {self.plant.t:.3f} s within '
+                                       f'{self.cfg.node.lockstep_timeout:g} s: sent again', every=5.0)
+            # Every topic again, whatever its period: a node that joined late (a trajectory node waiting for its
+            # first /clock or pose) must get them while the loop waits.
+            self._resending = True
+            try:
+                self._publish_state()
+            finally:
+                self._resending = False
+
+    def _real_time_factor(self) -> float:
+        if self.wall_start is None:
+            return 0.0
+        # up to the end of the run (not the linger before exit)
+        wall = (time.monotonic() if self.wall_end is None else self.wall_end) - self.wall_start
+        return (self.plant.t - self.sim_start) / wall if wall > 0 else 0.0
+
+    # --- publishing -----------------------------------------------------------------------------------------
+    def _publish_state(self):
+        """The measured state first (what the controller waits for), then /clock and the observers' topics
+        (end-effector pose, ground truth, markers): at once in lockstep (the controller computes meanwhile), in
+        free run once both commands answering this state are in (at the next tick before the advance at the
+        latest), so that this state's commands reach an idle simulator (their latency is then the controller's and
+        the transport's, not the cost of these messages and of their readers' wake-ups: /clock alone wakes the
+        trajectory node and the recorder)."""
+        m, s = self.measurement, self.plant.state
+        ns = self.stamp
+        self.latency.sent(ns)
+        self.pub_odom.publish(self.wire_odom.encode(ns, m.q, m.nu, self.pose_var, self.twist_var))
+        self.pub_js.publish(self.wire_arm.encode(ns, m.q[3:5], m.qd[3:5], s.joint_torque))
+        self.schedule.published(ns, time.monotonic())
+        self._observers_due = True
+        if self.cfg.node.mode != 'free_run':
+            self._publish_observers()
+
+    def _publish_observers(self):
+        """/clock, end-effector pose, ground truth and markers of the current state, once."""
+        if not self._observers_due:
+            return
+        self._observers_due = False
+        if self._due('clock', self.cfg.node.clock_period, self.plant.state.t):
+            self.pub_clock.publish(cdr.clock_cdr(self.stamp))
+        m, s = self.measurement, self.plant.state
+        t = s.t
+        node = self.cfg.node
+        if self._due('pose', node.pose_period, t) and self.pub_ee.get_subscription_count():
+            self.pub_ee.publish(self._ee_cdr(m.q))
+        if self._due('truth', node.ground_truth_period, t):
+            self._publish_truth(t, s)
+        if node.markers_period > 0 and self._due('markers', node.markers_period, t):
+            if self.pub_markers.get_subscription_count():
+                self.pub_markers.publish(cv.markers_msg(t, s.q, self.model.frame_positions(s.q), self.hull,
+                                                        self.link_radii, frame_id=self.iface.world_frame))
+
+    def _due(self, key: str, period: float, t: float) -> bool:
+        """Whether the topic group ``key``, sent every ``period`` sim s (0: every state), is due at ``t``; the final
+        state of a run, and a lockstep re-send, always go out on every topic."""
+        if self._resending:
+            return True  # (off the schedule: the grid stays where it is)
+        if period <= 0 or self.finished or t >= self.next_due[key] - 1e-9:
+            self.next_due[key] = t + period
+            return True
+        return False
+
+    def _ee_cdr(self, q):
+        """conversions.end_effector_msg as bytes: position mu, heading of link 2 (psi + theta1 + theta2)."""
+        return self.wire_pose.encode(self.stamp, self.model.end_effector(q), float(q[2] + q[3] + q[4]))
+
+    def _publish_truth(self, t, s):
+        ns = self.stamp
+        if self.pub_gt_odom.get_subscription_count():
+            self.pub_gt_odom.publish(self.wire_odom.encode(ns, s.q, self.model.body_velocity(s.q, s.qd)))
+        if self.pub_gt_js.get_subscription_count():
+            self.pub_gt_js.publish(self.wire_arm.encode(ns, s.q[3:5], s.qd[3:5], s.joint_torque))
+        if self.pub_gt_ee.get_subscription_count():
+            self.pub_gt_ee.publish(self._ee_cdr(s.q))
+        if self.pub_gt_thr.get_subscription_count():
+            self.pub_gt_thr.publish(self.wire_thrust.encode(ns, s.thrust))
+
+    def _publish_diagnostics(self):
+        self.counters['parameter_changes_refused'] = self.params.refused
+        c = dict(self.counters)
+        c['mode'] = self.cfg.node.mode
+        c['sim_time'] = f'{self.plant.t:.3f}'
+        c['real_time_factor'] = f'{self._real_time_factor():.2f}'
+        c.update(self.latency.summary())
+        refused = c['refused_commands'] + c['plant_rejected_commands'] + c['future_commands']
+        clamped = c['clamped_commands']
+        level = 1 if refused or clamped or c['command_timeouts'] and any(self.timed_out.values()) else 0
+        text = 'ok' if not level else (f'{refused} commands refused, {clamped} clamped' if refused or clamped
+                                       else 'commands timed out')
+        self.pub_diag.publish(cv.diagnostics_msg(self.plant.t, f'auvms/{self.get_name()}', c, text, level))
+
+    def on_shutdown(self):
+        self.counters['parameter_changes_refused'] = self.params.refused
+        counters = ' '.join(f'{k}={v}' for k, v in self.counters.items())
+        self.get_logger().info(f'stopped at t = {self.plant.t:.3f} s; counters: {counters}')
+
+
+def main(argv=None) -> int:
+    argv = list(sys.argv if argv is None else argv)
+    usage = usage_text('simulator', __doc__.strip().splitlines()[0], all_defaults(), all_docs(), TOPICS)
+    return run_node(SimulatorNode, argv, usage, 'simulator')
+
+
+if __name__ == '__main__':
+    sys.exit(main())
