@@ -31,7 +31,7 @@ LATCHED = (f'{ROS_PREFIX}/trajectory', 'trajectory_msgs/msg/MultiDOFJointTraject
 
 def make_message(type_name, i):
     """Message number i of a type: stamped with sec = i so that order and gaps can be read back."""
-    from auvms_sim.ros.recorder_node import message_class
+    from auvms_sim.common.topics import message_class
     msg = message_class(type_name)()
     if hasattr(msg, 'header'):
         msg.header.stamp.sec = i
@@ -57,7 +57,7 @@ def publisher_main(argv):
     import rclpy.signals
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
-    from auvms_sim.ros.recorder_node import message_class
+    from auvms_sim.common.topics import message_class
     parser = argparse.ArgumentParser()
     parser.add_argument('--count', type=int, default=400)
     parser.add_argument('--rate', type=float, default=200.0)

@@ -27,7 +27,7 @@ def listener_main(argv):
     import rclpy.signals
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
-    from auvms_sim.ros.recorder_node import message_class
+    from auvms_sim.common.topics import message_class
     out_path, specs = argv[0], argv[1:]
     stop = []
     signal.signal(signal.SIGINT, lambda *_: stop.append(1))

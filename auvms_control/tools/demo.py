@@ -27,7 +27,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from auvms_sim.common.topics import CONTRACT
+from auvms_sim.common.topics import CONTRACT, message_class
 
 from auvms_control.tools.cli import UserError
 from auvms_sim.common.stamps import NS
@@ -57,12 +57,6 @@ def add_arguments(parser) -> None:
 
 
 # --- the monitor --------------------------------------------------------------------------------------------------
-
-def _import_type(name: str):
-    import importlib
-    pkg, _, cls = name.split('/')
-    return getattr(importlib.import_module(f'{pkg}.msg'), cls)
-
 
 class Monitor:
     """A node in this process: message counts of every contract topic, sim progress, and per-stamp records.
@@ -114,7 +108,7 @@ class Monitor:
                               durability=DurabilityPolicy.VOLATILE)
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self.types = {t: _import_type(n) for t, n in TOPIC_TYPES.items()}
+        self.types = {t: message_class(n) for t, n in TOPIC_TYPES.items()}
         live = {'/clock': self._on_clock, '/diagnostics': self._on_diagnostics}
         self.subs = {}
         for t in CONTRACT:

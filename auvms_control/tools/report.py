@@ -24,7 +24,6 @@ disturbance). Use the scenario of the run (the launcher's params.yaml works too)
 """
 from __future__ import annotations
 
-import importlib
 import json
 import math
 import os
@@ -35,26 +34,22 @@ import numpy as np
 
 from auvms_control.tools.cli import UserError
 from auvms_control.tools.evaluate import CONVERGENCE_BOUND, SETTLE_TIME, tracking_metrics
+from auvms_sim.common import topics as contract
 from auvms_sim.common.stamps import NS
+from auvms_sim.common.topics import message_class
 
 
-# key -> (name relative to the namespace, message type). '/...' names are absolute.
-TOPICS = {
-    'odom': ('odom', 'nav_msgs/msg/Odometry'),
-    'joint_states': ('joint_states', 'sensor_msgs/msg/JointState'),
-    'end_effector': ('end_effector/pose', 'geometry_msgs/msg/PoseStamped'),
-    'gt_odom': ('ground_truth/odom', 'nav_msgs/msg/Odometry'),
-    'gt_joint_states': ('ground_truth/joint_states', 'sensor_msgs/msg/JointState'),
-    'gt_end_effector': ('ground_truth/end_effector/pose', 'geometry_msgs/msg/PoseStamped'),
-    'thrusters': ('cmd/thrusters', 'sensor_msgs/msg/JointState'),
-    'joint_torques': ('cmd/joint_torques', 'sensor_msgs/msg/JointState'),
-    'body_wrench': ('controller/body_wrench', 'geometry_msgs/msg/WrenchStamped'),
-    'tracking_error': ('controller/tracking_error', 'geometry_msgs/msg/Vector3Stamped'),
-    'disturbance_estimate': ('controller/disturbance_estimate', 'geometry_msgs/msg/Vector3Stamped'),
-    'trajectory': ('trajectory', 'trajectory_msgs/msg/MultiDOFJointTrajectory'),
-    'clock': ('/clock', 'rosgraph_msgs/msg/Clock'),
-    'diagnostics': ('/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray'),
+# The report's name for each contract topic it reads (auvms_sim/common/topics.py has the names and types).
+_KEYS = {
+    'odom': 'odom', 'joint_states': 'joint_states', 'end_effector': 'end_effector/pose',
+    'gt_odom': 'ground_truth/odom', 'gt_joint_states': 'ground_truth/joint_states',
+    'gt_end_effector': 'ground_truth/end_effector/pose', 'thrusters': contract.THRUSTER_TOPIC,
+    'joint_torques': contract.JOINT_TOPIC, 'body_wrench': 'controller/body_wrench',
+    'tracking_error': 'controller/tracking_error', 'disturbance_estimate': 'controller/disturbance_estimate',
+    'trajectory': 'trajectory', 'clock': '/clock', 'diagnostics': '/diagnostics',
 }
+# key -> (name relative to the namespace, message type). '/...' names are absolute.
+TOPICS = {key: (name, contract.BY_NAME[name].type) for key, name in _KEYS.items()}
 FIGURES = {
     'fig4': 'fig4_vehicle_states.png',
     'fig5': 'fig5_joint_states.png',
@@ -112,11 +107,6 @@ def match_topics(topics: dict, namespace: str | None = None) -> dict:
         if typed(f'{ns}/{rel}', key):
             found[key] = f'{ns}/{rel}'
     return found
-
-
-def _message_class(type_name: str):
-    pkg, _, name = type_name.replace('/msg/', '/').partition('/')
-    return getattr(importlib.import_module(f'{pkg}.msg'), name)
 
 
 # --- decoding -----------------------------------------------------------------------------------------------
@@ -216,7 +206,7 @@ def series_from_bag(path, namespace: str | None = None) -> dict:
         raise UserError(f'{reader.path}: no vehicle and arm states (odom + joint_states, or ground_truth/odom + '
                         f'ground_truth/joint_states, under one namespace): not an auvms bag? Its topics: {have}')
     by_topic = {name: key for key, name in found.items()}
-    classes = {key: _message_class(TOPICS[key][1]) for key in found}
+    classes = {key: message_class(TOPICS[key][1]) for key in found}
     per = {key: {} for key in found}  # key -> {stamp: value}
     samplers, diagnostics = [], {}
     refused, duplicates = Counter(), Counter()

@@ -6,6 +6,7 @@ topic added here is recorded and reported everywhere. No rclpy here: it is plain
 """
 from __future__ import annotations
 
+import importlib
 from dataclasses import dataclass
 
 
@@ -84,3 +85,9 @@ def recorder_parameters(namespace: str, nodes, contract=CONTRACT) -> dict:
     if latched:  # (an empty list has no type on a ROS command line)
         out['transient_local'] = latched
     return out
+
+
+def message_class(type_name: str):
+    """The Python class of 'pkg/msg/Type' (or 'pkg/Type'); ImportError/AttributeError if it is not installed."""
+    pkg, _, name = type_name.replace('/msg/', '/').partition('/')
+    return getattr(importlib.import_module(f'{pkg}.msg'), name)

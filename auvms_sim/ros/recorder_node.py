@@ -14,7 +14,6 @@ drained first); after a SIGKILL every complete chunk stays readable (auvms_sim.w
 """
 import argparse
 import contextlib
-import importlib
 import re
 import signal
 import sys
@@ -30,6 +29,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from auvms_sim.common.topics import message_class
 from auvms_sim.wire.bag import QOS_ENUMS, BagError, BagWriter, qos_profile
 from auvms_sim.ros.nodeutil import make_executor, ros_init_problem
 
@@ -118,12 +118,6 @@ class RecorderConfig:
 
 def default_output():
     return time.strftime('bags/auvms_%Y%m%d_%H%M%S.mcap')
-
-
-def message_class(type_name):
-    """The Python class of 'pkg/msg/Type' (ImportError/AttributeError if it is not installed)."""
-    pkg, sub, name = type_name.split('/')
-    return getattr(importlib.import_module(f'{pkg}.{sub}'), name)
 
 
 def qos_dict(qos):

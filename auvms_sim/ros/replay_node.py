@@ -135,7 +135,7 @@ def run(args) -> int:
     from rclpy.signals import SignalHandlerOptions
     from rosgraph_msgs.msg import Clock
 
-    from auvms_sim.ros.recorder_node import message_class
+    from auvms_sim.common.topics import message_class
 
     stop = _Stop()
     signal.signal(signal.SIGINT, stop)
