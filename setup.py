@@ -1,7 +1,7 @@
 """ament_python build of the auvms package (colcon build / pip install)."""
 import ast
+import os
 from glob import glob
-from pathlib import Path
 
 from setuptools import find_packages, setup
 
@@ -10,7 +10,8 @@ PACKAGE = 'auvms'
 
 def _executables():
     """NODES and CLI of auvms_control/executables.py (the one list of executables), read without importing."""
-    tree = ast.parse(Path(__file__).resolve().parent / 'auvms_control' / 'executables.py'.read_text())
+    with open(os.path.join(os.path.dirname(os.path.abspath(__file__)), 'auvms_control', 'executables.py')) as f:
+        tree = ast.parse(f.read())
     values = {t.id: ast.literal_eval(n.value) for n in tree.body if isinstance(n, ast.Assign) for t in n.targets}
     return values['NODES'], values['CLI']
 
