@@ -3,12 +3,13 @@
     python -m auvms_control.tools.general_loop --scenario config/scenarios/bluerov2_circle.yaml [--json F]
         [--seed N] [--duration S] [--variants V ...] [--backend fast|reference]
 
-The loop is ``auvms_control.tools.evaluate.run_closed_loop`` for any robot: the plant (``KernelPlant``: RKMK4 at
-``simulation.dt``, thrusters and motors with their lag and asymmetric saturation, the current, the constant
-disturbance, joint friction) advances with the law's output held (ZOH) for one control period; the law sees the
-measured state: a first-order sensor lag (``sensors.time_constant``, discretized per control period on the
-tangent space) plus seeded Gaussian noise on the tangent space (``sensors`` of the robot YAML: position in the
-world frame, attitude as a body rotation, body twist, joints). The controller's model is the same URDF + YAML
+The loop is ``auvms_control.tools.evaluate.run_closed_loop`` for any robot: the plant
+(``auvms_sim.plant.robot_plant.RobotPlant``: RKMK4 at ``simulation.dt``, thrusters and motors with their lag and
+asymmetric saturation, the current, the constant disturbance, joint friction) advances with the law's output held
+(ZOH) for one control period; the law sees the plant's measurement: a first-order sensor lag
+(``sensors.time_constant``, per control period on the tangent space) plus seeded Gaussian noise on the tangent
+space (``sensors`` of the robot YAML: position in the world frame, attitude as a body rotation, body twist,
+joints). The controller's model is the same URDF + YAML
 with every inertial and hydrodynamic parameter times ``controller.model_scale`` (``task.controller_model``).
 
 Desired motion: ``auvms_control.trajectory.planner.Trajectory`` (the planar circle with its smooth start and stop) in the
@@ -33,13 +34,13 @@ import sys
 import time
 
 import numpy as np
-import pinocchio as pin
 import yaml
 
 from auvms_sim.common.params import ParamError
 from auvms_sim.model import dynamics as D
 from auvms_sim.model import kernel as Kn
 from auvms_sim.model.description import load_description
+from auvms_sim.plant.robot_plant import RobotPlant, initial_state
 
 from auvms_control.law.general.law import VARIANTS, GeneralLaw, law_params
 
@@ -95,41 +96,6 @@ def load_scenario(path: str) -> dict:
     return scn
 
 
-# --- sensors ---------------------------------------------------------------------------------------------------
-
-class Sensors:
-    """First-order lag (per control period, on the tangent space) + seeded Gaussian noise on the tangent space."""
-
-    def __init__(self, model: D.RobotModel, period: float, seed: int):
-        s = model.desc.sensors
-        self.model = model
-        self.rng = np.random.default_rng(seed)
-        nv, r = model.nv, model.root_nv
-        self.std_q, self.std_v = np.zeros(nv), np.zeros(nv)
-        if model.root == 'free_flyer':
-            self.std_q[:3], self.std_q[3:6], self.std_v[:6] = s.position_noise, s.attitude_noise, s.velocity_noise
-        elif model.root == 'planar':
-            self.std_q[:2], self.std_q[2] = s.position_noise[:2], s.attitude_noise[2]
-            self.std_v[:2], self.std_v[2] = s.velocity_noise[:2], s.velocity_noise[5]
-        self.std_q[r:], self.std_v[r:] = s.joint_position_noise, s.joint_velocity_noise
-        self.alpha = 1.0 - math.exp(-period / s.time_constant) if s.time_constant > 0 else 1.0
-        self.q = self.v = None
-
-    def measure(self, q, v):
-        m = self.model
-        if self.q is None:
-            self.q, self.v = np.array(q, float), np.array(v, float)
-        else:
-            self.q = pin.integrate(m.pin, self.q, self.alpha * pin.difference(m.pin, self.q, q))
-            self.v = self.v + self.alpha * (v - self.v)
-        nq = self.std_q * self.rng.standard_normal(m.nv)
-        nv = self.std_v * self.rng.standard_normal(m.nv)
-        if m.root == 'free_flyer':   # world position noise -> body-frame increment
-            R = pin.Quaternion(self.q[3:7]).toRotationMatrix()
-            nq[:3] = R.T @ nq[:3]
-        return pin.integrate(m.pin, self.q, nq), self.v + nv
-
-
 # --- the loop --------------------------------------------------------------------------------------------------
 
 def _truth_description(scn):
@@ -144,23 +110,6 @@ def _truth_description(scn):
     if 'joint_torques' in dist:
         ch['joint_torques'] = dist['joint_torques']
     return desc.replace_environment(**ch) if ch else desc
-
-
-def initial_state(model: D.RobotModel, init: dict):
-    q = model.neutral()
-    r = model.root_nv
-    if model.root == 'free_flyer':
-        q[:3] = init.get('position', [0.0, 0.0, 0.0])
-        q[3:7] = pin.Quaternion(pin.rpy.rpyToMatrix(*init.get('rpy', [0.0, 0.0, 0.0]))).coeffs()
-        q[7:] = init.get('joints', q[7:])
-    elif model.root == 'planar':
-        q[:2] = init.get('position', [0.0, 0.0])[:2]
-        q[2] = init.get('rpy', [0.0, 0.0, 0.0])[2]
-        q[3:] = init.get('joints', q[3:])
-    else:
-        q[r:] = init.get('joints', q[r:])
-    v = np.array(init.get('velocity', np.zeros(model.nv)), float)
-    return q, v
 
 
 def run_closed_loop(scenario, variant: str | None = None, duration: float | None = None, seed: int | None = None,
@@ -182,14 +131,13 @@ def run_closed_loop(scenario, variant: str | None = None, duration: float | None
     dt = float(sim.get('dt', 0.001))
 
     desc = _truth_description(scn)
-    truth = D.RobotModel(desc)
-    plant = Kn.KernelPlant(truth, dt)
+    plant = RobotPlant(desc, dt, seed)
+    truth = plant.model
     q0, v0 = initial_state(truth, scn.get('initial') or {})
-    plant.reset(q0, v0)
+    meas_q, meas_v = plant.reset(q0, v0)
     law = GeneralLaw(lp, desc, backend, q0=q0, seed=seed)
     sub = max(1, round(1.0 / (lp.rate * dt)))
     period = sub * dt
-    sensors = Sensors(truth, period, seed)
     n = int(math.floor(duration / period + 1e-9)) + 1
     times = np.arange(n) * period
 
@@ -203,7 +151,6 @@ def run_closed_loop(scenario, variant: str | None = None, duration: float | None
     if m == 3:
         mu_d[:, 2] = mu0[2]
 
-    meas_q, meas_v = sensors.measure(plant.q, plant.v)
     law.reset(meas_q, seed)
     ttask = law.task                        # the controller's model: for tau_dis (noise-free, true state)
     est = lp.has_estimator and disturbance_reference
@@ -226,16 +173,13 @@ def run_closed_loop(scenario, variant: str | None = None, duration: float | None
         S['control_norm'][k] = float(np.linalg.norm(np.concatenate([out.applied_wrench, out.joint_torques])))
         S['q'][k], S['saturated'][k] = q, out.saturated
         if est:
-            Kn.forward_dynamics(q, v, plant.thrust, plant.joint_torque, plant.K, plant.added, vdot)
+            Kn.forward_dynamics(q, v, plant.thrust, plant.joint_torque, plant.kernel.K, plant.kernel.added, vdot)
             tm = ttask.evaluate(q, v, with_mdot=False)
             tau_cmd = tm['Jv'].T @ (law.allocation.B @ out.thrusters)
             tau_cmd[truth.joint_v] += out.joint_torques
             S['tau_dis'][k] = tm['M_mu'] @ (tm['J'] @ vdot + tm['jdqd']) + tm['N_mu'] - tm['J_bar'].T @ tau_cmd
         if k + 1 < n:
-            plant.advance(out.thrusters, out.joint_torques, sub)
-            if not (np.isfinite(plant.q).all() and np.isfinite(plant.v).all()):
-                raise FloatingPointError(f'plant diverged at t = {times[k + 1]:.3f} s ({lp.variant})')
-            meas_q, meas_v = sensors.measure(plant.q, plant.v)
+            meas_q, meas_v = plant.advance(out.thrusters, out.joint_torques, sub)
     wall = time.perf_counter() - wall
     metrics = tracking_metrics(times, S['error'], S['control_norm'], S['tau_dis_hat'] if est else None,
                                S['tau_dis'] if est else None)

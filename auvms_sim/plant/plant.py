@@ -183,21 +183,7 @@ class Plant:
         return arr
 
     def _command(self, cmd, n: int, what: str, zeros: np.ndarray) -> np.ndarray:
-        """The command as n floats, or zeros (counted) if it is not n finite numbers."""
-        try:
-            arr = np.asarray(cmd, dtype=float)
-        except (TypeError, ValueError):
-            return self._reject(f'{what}: not numbers: {cmd!r}', zeros)
-        if arr.shape != (n,):
-            return self._reject(f'{what}: expected {n} values, got shape {arr.shape}', zeros)
-        if not np.isfinite(arr).all():
-            return self._reject(f'{what}: non-finite value in {arr.tolist()}', zeros)
-        return arr
-
-    def _reject(self, reason: str, zeros: np.ndarray) -> np.ndarray:
-        self.rejected_commands += 1
-        self.last_rejection = f'{reason} (replaced by zeros)'
-        return zeros
+        return check_command(self, cmd, n, what, zeros)
 
     def _rhs(self, q, qd, f, tj):
         """(q_ddot, input power tau . q_dot) for thrust f and joint torque tj."""
@@ -272,6 +258,25 @@ class Plant:
             f'plant state became non-finite in the step from t = {s.t:.6f} s: {", ".join(bad) or "input work"}; '
             f'this is a model or parameter bug (state kept at t = {s.t:.6f} s: q = {s.q.tolist()}, '
             f'qd = {s.qd.tolist()}, thrust = {s.thrust.tolist()}, joint_torque = {s.joint_torque.tolist()})')
+
+
+def check_command(plant, cmd, n: int, what: str, zeros: np.ndarray) -> np.ndarray:
+    """The command as n floats, or ``zeros`` if it is not n finite numbers: then counted in
+    ``plant.rejected_commands`` and described in ``plant.last_rejection`` (every plant refuses alike)."""
+    try:
+        arr = np.asarray(cmd, dtype=float)
+    except (TypeError, ValueError):
+        reason = f'{what}: not numbers: {cmd!r}'
+    else:
+        if arr.shape != (n,):
+            reason = f'{what}: expected {n} values, got shape {arr.shape}'
+        elif not np.isfinite(arr).all():
+            reason = f'{what}: non-finite value in {arr.tolist()}'
+        else:
+            return arr
+    plant.rejected_commands += 1
+    plant.last_rejection = f'{reason} (replaced by zeros)'
+    return zeros
 
 
 def bench_plant(params: PlantParams | None = None, n_steps: int = 2000, repeats: int = 3) -> float:
