@@ -74,6 +74,12 @@ def tracking_metrics(t, error, control_norm, tau_dis_hat=None, tau_dis=None, set
     return out
 
 
+def task_space_disturbance(terms: dict, mu_ddot, tau_cmd) -> np.ndarray:
+    """tau_dis = M_mu_hat mu_ddot + N_mu_hat - J_bar^T tau_cmd: the lumped disturbance the estimator tracks (the
+    one formula; ``terms``: the controller's ``task.evaluate`` at the true state, tau_cmd generalized)."""
+    return terms['M_mu'] @ mu_ddot + terms['N_mu'] - terms['J_bar'].T @ tau_cmd
+
+
 def lumped_disturbance(ctrl: TaskSpaceController, plant: Plant, truth: ModelTerms, thrust_cmd,
                        torque_cmd) -> np.ndarray:
     """tau_dis = M_mu_hat mu_ddot + N_mu_hat - J_bar^T tau_cmd at the plant's true state (noise-free).
@@ -86,8 +92,7 @@ def lumped_disturbance(ctrl: TaskSpaceController, plant: Plant, truth: ModelTerm
     qdd = np.linalg.solve(M_true, tau_actual + plant.model.generalized_disturbance(s.q) - n_true)
     tm = ctrl.task.evaluate(s.q, s.qd, with_mdot=False)
     tau_cmd = ctrl.model.generalized_input(s.q, ctrl.allocation.B @ thrust_cmd, torque_cmd)
-    tau_ct_applied = tm['J_bar'].T @ tau_cmd
-    return tm['M_mu'] @ (tm['J'] @ qdd + tm['jdqd']) + tm['N_mu'] - tau_ct_applied
+    return task_space_disturbance(tm, tm['J'] @ qdd + tm['jdqd'], tau_cmd)
 
 
 def _scenario(scenario):

@@ -358,36 +358,32 @@ def lumped_disturbance(series, plant, ctrl) -> np.ndarray:
     exact noise-free state and acceleration. A bag has the true q, q_dot at the control stamps but not q_ddot:
     mu_ddot is the (second-order, non-uniform) central difference of the true task velocity J(q) q_dot, which
     differs from the instantaneous one by O(dt^2) of its third derivative (actuator lag makes it smooth).
-    M_mu_hat, N_mu_hat and J_bar come from the controller's model (plant model scaled by model_scale) at the
-    true state; tau_cmd from the recorded (saturated) commands.
+    M_mu_hat, N_mu_hat and J_bar are the controller's own (``TaskSpaceController.task``: the plant model scaled by
+    model_scale) at the true state, the formula ``evaluate.task_space_disturbance``; tau_cmd from the recorded
+    (saturated) commands.
     """
-    from auvms_sim.model.planar import AUVMSModel
-    model = AUVMSModel(plant.model.scaled(ctrl.model_scale))
+    from auvms_control.law.controller import TaskSpaceController
+    from auvms_control.tools.evaluate import task_space_disturbance
+    law = TaskSpaceController(ctrl, plant)
     q, qd, t = series['q_true'], series['qd_true'], series['t']
     wrench = applied_wrench(series['thrusters'], plant)
     n = len(t)
     mu_dot = np.full((n, 2), np.nan)
-    parts = []
+    terms = []
     for i in range(n):
         if not (np.isfinite(q[i]).all() and np.isfinite(qd[i]).all()):
-            parts.append(None)
+            terms.append(None)
             continue
-        M = model.mass_matrix(q[i])
-        _, J, jdqd = model.task_kinematics(q[i], qd[i])
-        X = np.linalg.solve(M, J.T)
-        M_mu = np.linalg.inv(J @ X)
-        M_mu = 0.5 * (M_mu + M_mu.T)
-        N_mu = M_mu @ (X.T @ model.bias(q[i], qd[i]) - jdqd)
-        mu_dot[i] = J @ qd[i]
-        parts.append((M_mu, N_mu, X))
+        tm = law.task.evaluate(q[i], qd[i], with_mdot=False)
+        mu_dot[i] = tm['mu_dot']
+        terms.append(tm)
     mu_ddot = np.gradient(mu_dot, t, axis=0) if n >= 3 else np.full((n, 2), np.nan)
     out = np.full((n, 2), np.nan)
-    for i, p in enumerate(parts):
-        if p is None or not (np.isfinite(wrench[i]).all() and np.isfinite(series['joint_torques'][i]).all()):
+    for i, tm in enumerate(terms):
+        if tm is None or not (np.isfinite(wrench[i]).all() and np.isfinite(series['joint_torques'][i]).all()):
             continue
-        M_mu, N_mu, X = p
-        tau_cmd = model.generalized_input(q[i], wrench[i], series['joint_torques'][i])
-        out[i] = M_mu @ mu_ddot[i] + N_mu - M_mu @ (X.T @ tau_cmd)  # J_bar^T tau = M_mu X^T tau
+        tau_cmd = law.model.generalized_input(q[i], wrench[i], series['joint_torques'][i])
+        out[i] = task_space_disturbance(tm, mu_ddot[i], tau_cmd)
     return out
 
 

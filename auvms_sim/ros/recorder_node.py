@@ -30,7 +30,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from auvms_sim.common.topics import message_class
-from auvms_sim.wire.bag import QOS_ENUMS, BagError, BagWriter, qos_profile
+from auvms_sim.wire.bag import DEFAULT_CHUNK_SIZE, DEFAULT_MAX_CHUNK_AGE, QOS_ENUMS, BagError, BagWriter, qos_profile
 from auvms_sim.ros.nodeutil import make_executor, ros_init_problem
 
 PARAMS_HELP = """\
@@ -80,8 +80,8 @@ class RecorderConfig:
     discovery_period: float = 0.5
     queue_depth: int = 1000
     compression: str = 'zstd'
-    chunk_size: int = 768 * 1024
-    max_chunk_age: float = 1.0
+    chunk_size: int = DEFAULT_CHUNK_SIZE
+    max_chunk_age: float = DEFAULT_MAX_CHUNK_AGE
     diagnostics_period: float = 1.0
 
     def validate(self):
