@@ -37,6 +37,27 @@ def test_odometry_bytes_equal_rclpy(ns, q, nu, pv, tv):
     assert same(w.encode(ns, q, nu, pv, tv), ref)
 
 
+vec6 = st.lists(finite, min_size=6, max_size=6)
+var6 = st.lists(st.floats(0, 10), min_size=6, max_size=6)
+
+
+@settings(max_examples=200, deadline=None)
+@given(stamps, vec3, st.lists(st.floats(-1, 1), min_size=4, max_size=4), vec6, var6, var6)
+def test_full_odometry_and_pose_bytes_equal_rclpy(ns, p, quat, tw, pv, tv):
+    """The 6-DOF odometry and pose (a URDF robot's simulator) are the messages conversions builds; a planar
+    encode after a full one leaves nothing of it behind (one writer serves both)."""
+    w = cdr.OdometryWriter()
+    ref = cv.odometry_3d_msg(0.0, p, quat, tw, pv, tv)
+    ref.header.stamp = cv.ns_to_stamp(ns)
+    assert same(w.encode_pose(ns, p, quat, tw, pv, tv), ref)
+    pose = deserialize_message(cdr.PoseWriter().encode_pose(ns, p, quat), PoseStamped).pose
+    assert [pose.position.x, pose.position.y, pose.position.z] == p
+    assert [pose.orientation.x, pose.orientation.y, pose.orientation.z, pose.orientation.w] == quat
+    planar = cv.odometry_msg(0.0, [1, 2, 0.5, 0, 0], [0.1, 0.2, 0.3], [1, 2, 3], [4, 5, 6])
+    planar.header.stamp = cv.ns_to_stamp(ns)
+    assert same(w.encode(ns, [1, 2, 0.5, 0, 0], [0.1, 0.2, 0.3], [1, 2, 3], [4, 5, 6]), planar)
+
+
 @settings(max_examples=200, deadline=None)
 @given(stamps, st.lists(finite, min_size=5, max_size=5), st.lists(finite, min_size=5, max_size=5),
        st.lists(finite, min_size=2, max_size=2))

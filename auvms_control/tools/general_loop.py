@@ -26,7 +26,6 @@ accepted as well and runs the built-in scenario (``DEFAULT_SCENARIO``, the same 
 from __future__ import annotations
 
 import argparse
-import copy
 import json
 import math
 import os
@@ -34,23 +33,17 @@ import sys
 import time
 
 import numpy as np
-import yaml
 
 from auvms_sim.common.params import ParamError
 from auvms_sim.model import dynamics as D
 from auvms_sim.model import kernel as Kn
-from auvms_sim.model.description import load_description
-from auvms_sim.plant.robot_plant import RobotPlant, initial_state
+from auvms_sim.plant.robot_plant import PLANT_SCENARIO, RobotPlant, initial_state, read_scenario, truth_description
 
 from auvms_control.law.general.law import VARIANTS, GeneralLaw, law_params
 
 # The issue-12 scenario (config/scenarios/bluerov2_circle.yaml holds the same numbers, with comments).
 DEFAULT_SCENARIO = {
-    'environment': {'current': [0.2, 0.0, 0.0],
-                    'disturbance': {'vehicle_wrench': [2.0, 1.0, 0.0, 0.0, 0.0, 0.2],
-                                    'joint_torques': [0.05, 0.05, 0.05, 0.0]}},
-    'initial': {'position': [0.0, 0.0, -2.0], 'rpy': [0.0, 0.0, 0.0], 'joints': [0.0, 0.5, -1.0, 0.0]},
-    'simulation': {'dt': 0.001, 'seed': 1, 'duration': 30.0, 'backend': 'fast'},
+    **PLANT_SCENARIO,  # environment, initial, simulation: the plant layer's
     'trajectory': {'mode': 'circle', 'radius': 0.3, 'period': 30.0, 'direction': 'ccw',
                    'start_angle': -math.pi / 2, 'laps': 1.0, 'smooth_time': 2.0},
     'controller': {'variant': 'paper_nullspace', 'rate': 200.0, 'model_scale': 0.8,
@@ -65,52 +58,13 @@ DEFAULT_SCENARIO = {
 SECTIONS = ('robot', 'environment', 'initial', 'simulation', 'trajectory', 'controller')
 
 
-def _merge(base: dict, over: dict) -> dict:
-    out = copy.deepcopy(base)
-    for k, v in (over or {}).items():
-        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else copy.deepcopy(v)
-    return out
-
-
 def load_scenario(path: str) -> dict:
     """A scenario mapping with ``robot`` an absolute path: from a scenario file (its keys over the defaults),
     or a robot YAML (the defaults on that robot)."""
-    path = os.path.abspath(path)
-    try:
-        with open(path, encoding='utf-8') as fh:
-            data = yaml.safe_load(fh) or {}
-    except OSError as exc:
-        raise ParamError(os.path.basename(path), f'cannot read: {exc}') from None
-    if not isinstance(data, dict):
-        raise ParamError(os.path.basename(path), 'expected a mapping')
-    if 'bodies' in data:                      # a robot description: the built-in scenario on it
-        return {**copy.deepcopy(DEFAULT_SCENARIO), 'robot': path}
-    for k in data:
-        if k not in SECTIONS:
-            raise ParamError(k, f'unknown section (known: {", ".join(SECTIONS)})')
-    if 'robot' not in data:
-        raise ParamError('robot', 'missing: the robot YAML (relative to the scenario file)')
-    scn = _merge(DEFAULT_SCENARIO, {k: v for k, v in data.items() if k != 'robot'})
-    robot = data['robot']
-    scn['robot'] = robot if os.path.isabs(robot) else os.path.normpath(os.path.join(os.path.dirname(path), robot))
-    return scn
+    return read_scenario(path, DEFAULT_SCENARIO, SECTIONS)
 
 
 # --- the loop --------------------------------------------------------------------------------------------------
-
-def _truth_description(scn):
-    desc = load_description(scn['robot'])
-    env = scn.get('environment') or {}
-    dist = env.get('disturbance') or {}
-    ch = {}
-    if 'current' in env:
-        ch['current'] = env['current']
-    if 'vehicle_wrench' in dist:
-        ch['vehicle_wrench'] = dist['vehicle_wrench']
-    if 'joint_torques' in dist:
-        ch['joint_torques'] = dist['joint_torques']
-    return desc.replace_environment(**ch) if ch else desc
-
 
 def run_closed_loop(scenario, variant: str | None = None, duration: float | None = None, seed: int | None = None,
                     backend: str | None = None, disturbance_reference: bool = True) -> dict:
@@ -130,7 +84,7 @@ def run_closed_loop(scenario, variant: str | None = None, duration: float | None
     backend = backend or sim.get('backend', 'fast')
     dt = float(sim.get('dt', 0.001))
 
-    desc = _truth_description(scn)
+    desc = truth_description(scn)
     plant = RobotPlant(desc, dt, seed)
     truth = plant.model
     q0, v0 = initial_state(truth, scn.get('initial') or {})

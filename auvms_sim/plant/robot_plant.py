@@ -19,14 +19,18 @@
 """
 from __future__ import annotations
 
+import copy
 import math
+import os
 
 import numpy as np
 import pinocchio as pin
+import yaml
 
 from auvms_sim.model import dynamics as D
 from auvms_sim.model import kernel as Kn
-from auvms_sim.model.description import RobotDescription
+from auvms_sim.common.params import ParamError
+from auvms_sim.model.description import RobotDescription, load_description
 from auvms_sim.plant.plant import PlantDivergence, check_command
 
 BACKENDS = ('fast', 'reference')
@@ -76,6 +80,73 @@ class TangentSensors:
             R = pin.Quaternion(self.q[3:7]).toRotationMatrix()
             nq[:3] = R.T @ nq[:3]
         return pin.integrate(m.pin, self.q, nq), self.v + nv
+
+
+# The plant's part of a scenario on a URDF robot (config/scenarios/bluerov2_circle.yaml holds the same numbers,
+# with comments): the water, the start, the integration. The controller's and the planner's parts are theirs.
+PLANT_SCENARIO = {
+    'environment': {'current': [0.2, 0.0, 0.0],
+                    'disturbance': {'vehicle_wrench': [2.0, 1.0, 0.0, 0.0, 0.0, 0.2],
+                                    'joint_torques': [0.05, 0.05, 0.05, 0.0]}},
+    'initial': {'position': [0.0, 0.0, -2.0], 'rpy': [0.0, 0.0, 0.0], 'joints': [0.0, 0.5, -1.0, 0.0]},
+    'simulation': {'dt': 0.001, 'seed': 1, 'duration': 30.0, 'backend': 'fast'},
+}
+
+
+def merge(base: dict, over: dict | None) -> dict:
+    """``over``'s keys over a deep copy of ``base`` (nested mappings merged, anything else replaced)."""
+    out = copy.deepcopy(base)
+    for k, v in (over or {}).items():
+        out[k] = merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else copy.deepcopy(v)
+    return out
+
+
+def read_scenario(path: str, defaults: dict, sections) -> dict:
+    """A scenario mapping with ``robot`` an absolute path: a scenario file's keys over ``defaults``, or a robot
+    YAML (``defaults`` on that robot). ParamError names an unknown section or a missing robot."""
+    path = os.path.abspath(path)
+    try:
+        with open(path, encoding='utf-8') as fh:
+            data = yaml.safe_load(fh) or {}
+    except OSError as exc:
+        raise ParamError(os.path.basename(path), f'cannot read: {exc}') from None
+    if not isinstance(data, dict):
+        raise ParamError(os.path.basename(path), 'expected a mapping')
+    if 'bodies' in data:                      # a robot description: the built-in scenario on it
+        return {**copy.deepcopy(defaults), 'robot': path}
+    for k in data:
+        if k not in sections:
+            raise ParamError(k, f'unknown section (known: {", ".join(sections)})')
+    if 'robot' not in data:
+        raise ParamError('robot', 'missing: the robot YAML (relative to the scenario file)')
+    scn = merge(defaults, {k: v for k, v in data.items() if k != 'robot'})
+    robot = data['robot']
+    scn['robot'] = robot if os.path.isabs(robot) else os.path.normpath(os.path.join(os.path.dirname(path), robot))
+    return scn
+
+
+def truth_description(scn: dict) -> RobotDescription:
+    """The robot of a scenario with the scenario's water (current, constant disturbance) over its YAML's."""
+    desc = load_description(scn['robot'])
+    env = scn.get('environment') or {}
+    dist = env.get('disturbance') or {}
+    ch = {}
+    if 'current' in env:
+        ch['current'] = env['current']
+    if 'vehicle_wrench' in dist:
+        ch['vehicle_wrench'] = dist['vehicle_wrench']
+    if 'joint_torques' in dist:
+        ch['joint_torques'] = dist['joint_torques']
+    return desc.replace_environment(**ch) if ch else desc
+
+
+def plant_from_scenario(scn: dict, seed: int | None = None, backend: str | None = None) -> 'RobotPlant':
+    """The RobotPlant of a scenario mapping (``read_scenario``), at its initial state."""
+    sim = scn.get('simulation') or {}
+    plant = RobotPlant(truth_description(scn), float(sim.get('dt', 0.001)),
+                       int(sim.get('seed', 1) if seed is None else seed), backend or sim.get('backend', 'fast'))
+    plant.reset(*initial_state(plant.model, scn.get('initial')))
+    return plant
 
 
 def initial_state(model: D.RobotModel, init: dict | None):
@@ -191,6 +262,38 @@ class RobotPlant:
     def end_effector(self, q=None) -> np.ndarray:
         """World position of the end-effector frame (3)."""
         return D.end_effector(self.model, self.model.createData(), self.q if q is None else q)
+
+    def end_effector_pose(self, q) -> tuple[np.ndarray, np.ndarray]:
+        """(world position (3), orientation quaternion [x, y, z, w]) of the end-effector frame."""
+        m = self.model
+        data = m.pin.createData() if not hasattr(self, '_pose_data') else self._pose_data
+        self._pose_data = data
+        pin.framesForwardKinematics(m.pin, data, q)
+        M = data.oMf[m.ee_frame]
+        return M.translation.copy(), pin.Quaternion(M.rotation).coeffs().copy()
+
+    def vehicle_pose(self, q) -> tuple[np.ndarray, np.ndarray]:
+        """(world position (3), attitude quaternion [x, y, z, w]) of the vehicle root (REP-103 world frame)."""
+        if self.model.root == 'free_flyer':
+            return np.array(q[:3], float), np.array(q[3:7], float)
+        if self.model.root == 'planar':
+            return np.array([q[0], q[1], 0.0]), np.array([0.0, 0.0, math.sin(0.5 * q[2]), math.cos(0.5 * q[2])])
+        return np.zeros(3), np.array([0.0, 0.0, 0.0, 1.0])
+
+    def body_twist(self, q, v) -> np.ndarray:
+        """nu = [u v w p q r] of the vehicle root in its body frame (REP-105 odometry twist)."""
+        if self.model.root == 'free_flyer':
+            return np.array(v[:6], float)
+        if self.model.root == 'planar':
+            c, s = math.cos(q[2]), math.sin(q[2])
+            return np.array([c * v[0] + s * v[1], -s * v[0] + c * v[1], 0.0, 0.0, 0.0, v[2]])
+        return np.zeros(6)
+
+    def arm(self, q, v) -> tuple[np.ndarray, np.ndarray]:
+        """(joint positions, joint rates) of the arm, in the order of the description's joints."""
+        m = self.model
+        iq = [m.pin.joints[m.pin.getJointId(j.name)].idx_q for j in self.desc.joints]
+        return np.array([q[i] for i in iq], float), np.array([v[i] for i in m.joint_v], float)
 
     def energy(self) -> float:
         """T_RB + T_A + U (gravity and buoyancy) of the true state."""

@@ -116,15 +116,27 @@ class OdometryWriter:
         # pose (7) + its covariance (36) + twist (6) + its covariance (36) are consecutive doubles: one slot.
         self.t = Template().header(frame_id).string(child_frame_id).doubles(7 + 36 + 6 + 36)
         self._values = np.zeros(85)
+        self._full = False
 
     def encode(self, ns: int, q, nu, pose_var=(0.0, 0.0, 0.0), twist_var=(0.0, 0.0, 0.0)) -> bytes:
         v = self._values
+        if self._full:  # the out-of-plane slots are zero in a planar message
+            v[:], self._full = 0.0, False
         half = 0.5 * float(q[2])
         v[0], v[1] = q[0], q[1]
         v[5], v[6] = math.sin(half), math.cos(half)         # quaternion z, w (yaw_quaternion)
         v[7], v[14], v[42] = pose_var                         # covariance diagonal: x, y, yaw
         v[43], v[44], v[48] = nu[0], nu[1], nu[2]             # linear x, y; angular z
         v[49], v[56], v[84] = twist_var
+        return self.t.encode(ns, v)
+
+    def encode_pose(self, ns: int, position, quaternion, twist, pose_var=(0.0,) * 6, twist_var=(0.0,) * 6) -> bytes:
+        """The full 6-DOF odometry: position (3) and unit quaternion [x, y, z, w] in ``frame_id``, body twist
+        [u v w p q r] in ``child_frame_id``, variances on the 6x6 covariance diagonals (conversions.odometry_3d_msg)."""
+        v = self._values
+        self._full = True
+        v[0:3], v[3:7], v[43:49] = position, quaternion, twist
+        v[7:43:7], v[49:85:7] = pose_var, twist_var
         return self.t.encode(ns, v)
 
 
@@ -153,8 +165,15 @@ class PoseWriter:
 
     def encode(self, ns: int, xy, yaw: float) -> bytes:
         v = self._values
+        v[2:5] = 0.0  # z, qx, qy: zero in a planar pose (encode_pose may have set them)
         v[0], v[1] = xy[0], xy[1]
         v[5], v[6] = math.sin(0.5 * yaw), math.cos(0.5 * yaw)
+        return self.t.encode(ns, v)
+
+    def encode_pose(self, ns: int, position, quaternion) -> bytes:
+        """Position (3) and orientation [x, y, z, w]."""
+        v = self._values
+        v[0:3], v[3:7] = position, quaternion
         return self.t.encode(ns, v)
 
 

@@ -288,6 +288,28 @@ def arm_state_msg(t: float, q: Sequence[float], qd: Sequence[float], torque: Seq
     return joint_state_msg(t, JOINT_NAMES, q[3:5], qd[3:5], torque)
 
 
+def odometry_3d_msg(t: float, position, quaternion, twist, pose_var=(0.0,) * 6, twist_var=(0.0,) * 6,
+                    frame_id: str = WORLD, child_frame_id: str = BASE_LINK) -> Odometry:
+    """A 6-DOF vehicle: position and unit quaternion [x, y, z, w] in ``world``, body twist [u v w p q r] in
+    ``base_link`` (REP-105), variances on the 6x6 covariance diagonals (the reference of cdr.OdometryWriter's
+    encode_pose)."""
+    msg = Odometry()
+    msg.header.stamp = to_stamp(t)
+    msg.header.frame_id = frame_id
+    msg.child_frame_id = child_frame_id
+    p, o = [float(x) for x in position], [float(x) for x in quaternion]
+    msg.pose.pose.position = Point(x=p[0], y=p[1], z=p[2])
+    msg.pose.pose.orientation = Quaternion(x=o[0], y=o[1], z=o[2], w=o[3])
+    tw = [float(x) for x in twist]
+    msg.twist.twist.linear = Vector3(x=tw[0], y=tw[1], z=tw[2])
+    msg.twist.twist.angular = Vector3(x=tw[3], y=tw[4], z=tw[5])
+    pc, tc = [0.0] * 36, [0.0] * 36
+    for i in range(6):
+        pc[7 * i], tc[7 * i] = float(pose_var[i]), float(twist_var[i])
+    msg.pose.covariance, msg.twist.covariance = pc, tc
+    return msg
+
+
 def pose_msg(t: float, xy: Sequence[float], yaw: float = 0.0, frame_id: str = WORLD) -> PoseStamped:
     msg = PoseStamped()
     msg.header.stamp = to_stamp(t)
