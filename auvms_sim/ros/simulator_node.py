@@ -1,5 +1,11 @@
 """The ``simulator`` node: the AUVMS plant (auvms_sim.plant.plant) on ROS 2 topics. It owns /clock.
 
+The robot: the paper's planar vehicle-manipulator of the plant sections (the default), or with ``robot`` a URDF
+robot (``auvms_sim.plant.robot_plant.RobotPlant``; its scenario or robot YAML gives the water, the start and the
+integration): full 6-DOF odometry (position, unit quaternion, body twist), the description's joint and thruster
+names as the defaults of ``joint_names`` / ``thruster_names``, its thrusters' asymmetric limits; no markers (the
+state publisher draws it). What publishes which bytes is ``auvms_sim/ros/plant_views.py``.
+
 Modes (parameter ``mode``):
 
 * ``lockstep``: the simulator advances one control period (1 / controller.rate; the plant integrates at
@@ -57,6 +63,7 @@ from auvms_sim.plant.lockstep import FUTURE, STALE, LockstepScheduler
 from auvms_sim.ros.nodeutil import ReaderGate, TypedParameters, defaults_of, field_docs, run_node, start_only_reason, usage_text
 from auvms_sim.common.params import DEFAULT_CONTROL_RATE, PLANT_SECTIONS, ParamError, PlantParams, _f, _i, _s, from_dict
 from auvms_sim.plant.plant import Plant
+from auvms_sim.ros.plant_views import PlanarView, RobotView, clamp
 
 NODE_NAME = 'simulator'
 MODES = ('lockstep', 'free_run')
@@ -90,6 +97,10 @@ class SimulatorNodeParams:
                                                 'recorder gets the first state); 0 = at once')
     qos_depth: int = _i(500, 'pos', 'keep-last depth of the publishers and subscriptions (observers that fall '
                                     'behind by more than this lose messages)')
+    robot: str = _s('', None, 'a URDF robot instead of the planar one of the plant sections: its scenario or robot '
+                              'YAML (config/scenarios/bluerov2_circle.yaml, bluerov2_heavy_arm.yaml; relative to the '
+                              'package config/ if not found); its environment, initial and simulation sections '
+                              'replace the plant sections')
 
 
 def _controller_rate_default() -> float:
@@ -103,6 +114,7 @@ class SimulatorConfig:
     rate: float
     substeps: int   # plant steps per control period
     iface: cv.Interface = cv.Interface()
+    scenario: dict | None = None  # a URDF robot's scenario (robot_plant.read_scenario), None: the planar robot
 
 
 def build_config(data: dict) -> SimulatorConfig:
@@ -111,12 +123,43 @@ def build_config(data: dict) -> SimulatorConfig:
     node = from_dict(SimulatorNodeParams, {k: data[k] for k in data if k in SimulatorNodeParams.__annotations__})
     rate = data.get('controller', {}).get('rate', _controller_rate_default())
     rate = from_dict(_Rate, {'rate': rate}, 'controller.').rate
-    iface = cv.interface_from_dict(data, len(plant.thrusters.x))
+    scenario = None
+    if node.robot:
+        scenario, names = robot_scenario(node.robot)
+        iface = cv.interface_from_dict(data, len(names[1]), names)
+        if iface.thruster_command_type == 'wrench':
+            raise ParamError('thruster_command_type', 'wrench is for the planar robot only (a URDF robot takes '
+                                                      'its thrusters\' forces)')
+        dt = float(scenario['simulation'].get('dt', 0.001))
+    else:
+        iface = cv.interface_from_dict(data, len(plant.thrusters.x))
+        dt = plant.simulation.dt
     bad = iface.unstamped_command()
     if node.mode == 'lockstep' and bad:
         raise ParamError('mode', f'lockstep advances on commands stamped with the current state, and {bad} has no '
                                  f'stamp: use mode free_run, or joint_state (thrusters: joint_state or wrench)')
-    return SimulatorConfig(plant, node, rate, control_substeps(rate, plant.simulation.dt), iface)
+    return SimulatorConfig(plant, node, rate, control_substeps(rate, dt), iface, scenario)
+
+
+SCENARIO_SECTIONS = ('robot', 'environment', 'initial', 'simulation', 'trajectory', 'controller')
+
+
+def robot_scenario(path: str):
+    """(scenario mapping, (joint names, thruster names)) of a URDF robot's scenario or robot YAML; ParamError
+    'robot' if it cannot be read or is not a valid description."""
+    from auvms_sim.common.params import resolve_config
+    from auvms_sim.model.description import load_description
+    from auvms_sim.plant.robot_plant import PLANT_SCENARIO, read_scenario
+    try:
+        found = resolve_config(path)
+    except Exception:  # noqa: BLE001 - named below
+        found = path
+    try:
+        scn = read_scenario(found, PLANT_SCENARIO, SCENARIO_SECTIONS)
+        desc = load_description(scn['robot'])
+    except ParamError as exc:
+        raise ParamError('robot', f'{path}: {exc}') from None
+    return scn, ([j.name for j in desc.joints], [t.name for t in desc.thrusters])
 
 
 @dataclass
@@ -187,15 +230,14 @@ class SimulatorNode(Node):
         cfg = self.params.current()  # ParamError ends the node (exit 2) before anything is published
         self.params.watch()
         self.cfg = cfg
-        self.plant = Plant(cfg.plant)
-        self.model = self.plant.model
+        if cfg.scenario is None:
+            self.plant = PlanarView(Plant(cfg.plant), cfg.iface)
+        else:
+            from auvms_sim.plant.robot_plant import plant_from_scenario
+            self.plant = RobotView(plant_from_scenario(cfg.scenario), cfg.iface)
+            self.get_logger().info(f'robot {cfg.scenario["robot"]} ({len(cfg.iface.thruster_names)} thrusters, '
+                                   f'{len(cfg.iface.joint_names)} joints); no markers (draw it from /tf)')
         self.period = cfg.substeps * self.plant.dt
-        sp = cfg.plant.sensors
-        self.pose_var = [s * s for s in sp.pose_noise]
-        self.twist_var = [s * s for s in sp.velocity_noise]
-        v = cfg.plant.model.vehicle
-        self.hull = (v.length, v.width, v.height)
-        self.link_radii = list(cfg.plant.model.arm.link_radii)
 
         qos = QoSProfile(depth=cfg.node.qos_depth, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.VOLATILE)
@@ -212,11 +254,7 @@ class SimulatorNode(Node):
         self.pub_diag = pub(DiagnosticArray, '/diagnostics', qos)
         iface = self.iface = cfg.iface
         self._subscribe_commands(iface, qos)
-        # The loop's messages are written as CDR bytes (auvms_sim.wire.cdr; test_cdr.py checks them against rclpy's).
-        self.wire_odom = cdr.OdometryWriter(iface.world_frame, iface.base_frame)
-        self.wire_arm = cdr.JointStateWriter(iface.joint_names)
-        self.wire_pose = cdr.PoseWriter(iface.world_frame)
-        self.wire_thrust = cdr.JointStateWriter(iface.thruster_names, positions=False, velocities=False)
+        # The loop's messages are written as CDR bytes by the plant's view (auvms_sim/ros/plant_views.py).
 
         self.counters = {'steps': 0, 'plant_steps': 0, 'refused_commands': 0, 'refused_thrusters': 0,
                          'refused_joint_torques': 0, 'stale_commands': 0, 'future_commands': 0,
@@ -234,7 +272,7 @@ class SimulatorNode(Node):
         self.wall_start = None
         self.sim_start = 0.0
 
-        self.measurement = self.plant.reset()
+        self.plant.reset()
         self.sim_origin = self.plant.t  # command ages count from here until the first command
         self.stamp = cv.time_to_ns(self.plant.t)
         self._timer_free = None
@@ -316,7 +354,7 @@ class SimulatorNode(Node):
                     qos, raw=True)
         else:  # wrench: allocated here by the least-squares pseudo-inverse of B (see the module docstring)
             wr = cdr.WrenchReader(iface.base_frame, topics.WRENCH_TOPIC)
-            self.wrench_to_thrust = np.linalg.pinv(self.plant.B)
+            self.wrench_to_thrust = np.linalg.pinv(self.plant.B)  # (planar only: build_config)
             self.cmd_topics['thrusters'] = topics.WRENCH_TOPIC
 
             def read_wrench(data):
@@ -338,15 +376,13 @@ class SimulatorNode(Node):
         self._warn(key, f'command refused (not integrated): {exc} '
                         f'[{self.counters[f"refused_{key}"]} refused so far]')
 
-    def _limit(self, key):
-        return self.cfg.plant.thrusters.max_force if key == 'thrusters' else self.cfg.plant.motors.max_torque
-
     def _clamped(self, key, values):
-        limit = self._limit(key)
-        values, beyond = cv.clamp(values, limit)
+        lo, hi = self.plant.limits[key]
+        values, beyond = clamp(values, lo, hi)
         if beyond:
             self.counters['clamped_commands'] += 1
-            self._warn(f'{key}_clamp', f'{self.cmd_topics[key]}: {beyond} value(s) beyond +-{limit:g}: clamped '
+            limit = f'+-{hi:g}' if np.isscalar(hi) else 'the actuator limits'
+            self._warn(f'{key}_clamp', f'{self.cmd_topics[key]}: {beyond} value(s) beyond {limit}: clamped '
                                        f'[{self.counters["clamped_commands"]} commands clamped so far]')
         return values
 
@@ -434,7 +470,7 @@ class SimulatorNode(Node):
         if self.wall_start is None:
             self.wall_start, self.sim_start = time.monotonic(), self.plant.t
         before = self.plant.rejected_commands
-        self.measurement, _ = self.plant.advance(thrusters, joint_torques, self.cfg.substeps)
+        self.plant.advance(thrusters, joint_torques, self.cfg.substeps)
         self.counters['plant_rejected_commands'] += self.plant.rejected_commands - before
         self.counters['steps'] += 1
         self.counters['plant_steps'] += self.cfg.substeps
@@ -480,11 +516,11 @@ class SimulatorNode(Node):
         latest), so that this state's commands reach an idle simulator (their latency is then the controller's and
         the transport's, not the cost of these messages and of their readers' wake-ups: /clock alone wakes the
         trajectory node and the recorder)."""
-        m, s = self.measurement, self.plant.state
         ns = self.stamp
         self.latency.sent(ns)
-        self.pub_odom.publish(self.wire_odom.encode(ns, m.q, m.nu, self.pose_var, self.twist_var))
-        self.pub_js.publish(self.wire_arm.encode(ns, m.q[3:5], m.qd[3:5], s.joint_torque))
+        odom, arm = self.plant.measured(ns)
+        self.pub_odom.publish(odom)
+        self.pub_js.publish(arm)
         self.schedule.published(ns, time.monotonic())
         self._observers_due = True
         if self.cfg.node.mode != 'free_run':
@@ -495,19 +531,17 @@ class SimulatorNode(Node):
         if not self._observers_due:
             return
         self._observers_due = False
-        if self._due('clock', self.cfg.node.clock_period, self.plant.state.t):
+        t = self.plant.t
+        if self._due('clock', self.cfg.node.clock_period, t):
             self.pub_clock.publish(cdr.clock_cdr(self.stamp))
-        m, s = self.measurement, self.plant.state
-        t = s.t
         node = self.cfg.node
         if self._due('pose', node.pose_period, t) and self.pub_ee.get_subscription_count():
-            self.pub_ee.publish(self._ee_cdr(m.q))
+            self.pub_ee.publish(self.plant.end_effector(self.stamp, measured=True))
         if self._due('truth', node.ground_truth_period, t):
-            self._publish_truth(t, s)
-        if node.markers_period > 0 and self._due('markers', node.markers_period, t):
+            self._publish_truth()
+        if self.plant.markers and node.markers_period > 0 and self._due('markers', node.markers_period, t):
             if self.pub_markers.get_subscription_count():
-                self.pub_markers.publish(cv.markers_msg(t, s.q, self.model.frame_positions(s.q), self.hull,
-                                                        self.link_radii, frame_id=self.iface.world_frame))
+                self.pub_markers.publish(self.plant.markers_msg(self.iface.world_frame))
 
     def _due(self, key: str, period: float, t: float) -> bool:
         """Whether the topic group ``key``, sent every ``period`` sim s (0: every state), is due at ``t``; the final
@@ -519,20 +553,16 @@ class SimulatorNode(Node):
             return True
         return False
 
-    def _ee_cdr(self, q):
-        """conversions.end_effector_msg as bytes: position mu, heading of link 2 (psi + theta1 + theta2)."""
-        return self.wire_pose.encode(self.stamp, self.model.end_effector(q), float(q[2] + q[3] + q[4]))
-
-    def _publish_truth(self, t, s):
-        ns = self.stamp
+    def _publish_truth(self):
+        ns, view = self.stamp, self.plant
         if self.pub_gt_odom.get_subscription_count():
-            self.pub_gt_odom.publish(self.wire_odom.encode(ns, s.q, self.model.body_velocity(s.q, s.qd)))
+            self.pub_gt_odom.publish(view.truth_odom(ns))
         if self.pub_gt_js.get_subscription_count():
-            self.pub_gt_js.publish(self.wire_arm.encode(ns, s.q[3:5], s.qd[3:5], s.joint_torque))
+            self.pub_gt_js.publish(view.truth_arm(ns))
         if self.pub_gt_ee.get_subscription_count():
-            self.pub_gt_ee.publish(self._ee_cdr(s.q))
+            self.pub_gt_ee.publish(view.end_effector(ns, measured=False))
         if self.pub_gt_thr.get_subscription_count():
-            self.pub_gt_thr.publish(self.wire_thrust.encode(ns, s.thrust))
+            self.pub_gt_thr.publish(view.truth_thrust(ns))
 
     def _publish_diagnostics(self):
         self.counters['parameter_changes_refused'] = self.params.refused

@@ -124,16 +124,23 @@ def _names(key: str, value, n: int | None, pattern, what: str) -> tuple:
     return tuple(values)
 
 
-def interface_from_dict(data: dict, n_thrusters: int = len(THRUSTER_NAMES)) -> Interface:
+def interface_from_dict(data: dict, n_thrusters: int = len(THRUSTER_NAMES), robot_names=None) -> Interface:
     """The Interface of a node's (nested) parameters; missing keys take the defaults, a bad value is a ParamError
-    naming the key. ``n_thrusters``: how many thrusters the geometry has (thruster_names must name each)."""
+    naming the key. ``n_thrusters``: how many thrusters the geometry has (thruster_names must name each).
+    ``robot_names``: (joint names, thruster names) of a URDF robot: its names replace the planar defaults
+    (a name list the user gave is kept, and must have the robot's length)."""
     from auvms_sim.common.params import ParamError
     d = {k: data[k] for k in INTERFACE_KEYS if k in data}
     out = {}
+    joints, thrusters = (JOINT_NAMES, THRUSTER_NAMES) if robot_names is None else map(tuple, robot_names)
+    if robot_names is not None:
+        for key, planar, mine in (('joint_names', JOINT_NAMES, joints), ('thruster_names', THRUSTER_NAMES, thrusters)):
+            if key not in d or tuple(d[key]) == tuple(planar):
+                d[key] = list(mine)
     if 'joint_names' in d:
-        out['joint_names'] = _names('joint_names', d['joint_names'], len(JOINT_NAMES), _FRAME, 'joint names')
+        out['joint_names'] = _names('joint_names', d['joint_names'], len(joints), _FRAME, 'joint names')
     if 'thruster_names' in d or n_thrusters != len(THRUSTER_NAMES):
-        out['thruster_names'] = _names('thruster_names', d.get('thruster_names', THRUSTER_NAMES), n_thrusters,
+        out['thruster_names'] = _names('thruster_names', d.get('thruster_names', thrusters), n_thrusters,
                                        _FRAME, 'thruster names')
     for key in ('world_frame', 'base_frame'):
         if key in d:

@@ -1,0 +1,73 @@
+"""The simulator node on a URDF robot (``robot:=`` a scenario or robot YAML): the BlueROV2 Heavy + arm as a real
+node process in lockstep, driven by a probe that answers every state with stamped commands for its eight
+thrusters and four joints. Asserted: full 6-DOF odometry (unit quaternion, the scenario's start at 2 m depth, the
+description's joint and thruster names), one control period of sim time per answered state, the vehicle rising
+under an upward thrust where it sinks without (it is 7.35 N heavy), and a bad command refused and counted."""
+import math
+
+import numpy as np
+import pytest
+
+from auvms_sim.common.params import config_dir
+
+from _robustness import Probe, joint_state, node_proc, stamp_of, wait_diagnostics
+
+pytestmark = pytest.mark.ros
+
+SCENARIO = f'{config_dir()}/scenarios/bluerov2_circle.yaml'
+THRUSTERS = [f'T{i}' for i in range(1, 9)]
+PERIOD_NS = 5_000_000  # 200 Hz, controller.rate of config/auvms.yaml
+
+
+def _run(spawn, probe_name, thrust, periods, extra=None):
+    from nav_msgs.msg import Odometry
+    from sensor_msgs.msg import JointState
+    from diagnostic_msgs.msg import DiagnosticArray
+    sim = node_proc(spawn, 'simulator', overrides={'robot': SCENARIO}, proc_name=f'sim_{probe_name}')
+    probe = Probe(probe_name)
+    try:
+        odom = probe.record(Odometry, 'odom')
+        js = probe.record(JointState, 'joint_states')
+        diag = probe.record(DiagnosticArray, '/diagnostics')
+        cmd_t = probe.publisher(JointState, 'cmd/thrusters', depth=50)
+        cmd_j = probe.publisher(JointState, 'cmd/joint_torques', depth=50)
+        probe.wait_matched([cmd_t, cmd_j], timeout=60.0)
+        answered = set()
+        while len(answered) < periods:
+            assert probe.spin_until(lambda: odom and js and stamp_of(odom[-1][1]) not in answered
+                                    and stamp_of(js[-1][1]) == stamp_of(odom[-1][1]), 30.0), \
+                f'no new state after {len(answered)} answers:\n{sim.output()[1][-2000:]}'
+            ns = stamp_of(odom[-1][1])
+            names = js[-1][1].name
+            if extra is not None and len(answered) == 3:
+                cmd_t.publish(joint_state(ns, THRUSTERS[:5], effort=[1.0] * 5))  # a bad one first: refused
+            cmd_t.publish(joint_state(ns, THRUSTERS, effort=thrust))
+            cmd_j.publish(joint_state(ns, names, effort=[0.0] * len(names)))
+            answered.add(ns)
+        probe.spin_until(lambda: stamp_of(odom[-1][1]) not in answered, 30.0)
+        counters = wait_diagnostics(probe, diag, 'simulator', lambda d: int(d.get('steps', 0)) >= periods, 30.0)
+        return [m for _, m in odom], js[-1][1], counters
+    finally:
+        probe.close()
+        sim.stop()  # before the next run's simulator: the same topics
+
+
+def test_urdf_robot_simulator_in_lockstep(spawn):
+    periods = 60
+    up = [0.0] * 4 + [20.0, 20.0, 20.0, 20.0]   # the vertical thrusters push up (T5-T8 along +z)
+    odom, js, counters = _run(spawn, 'up', up, periods, extra=True)
+    first, last = odom[0], odom[-1]
+    p = first.pose.pose.position
+    o = first.pose.pose.orientation
+    assert stamp_of(first) == 0 and p.z == pytest.approx(-2.0, abs=1e-3)       # the scenario's start, 2 m deep
+    assert math.sqrt(o.x ** 2 + o.y ** 2 + o.z ** 2 + o.w ** 2) == pytest.approx(1.0, abs=1e-9)
+    assert list(js.name) == ['joint1', 'joint2', 'joint3', 'joint4']              # the URDF's, not the planar two
+    stamps = sorted({stamp_of(m) for m in odom})
+    assert np.all(np.diff(stamps) == PERIOD_NS) and stamps[-1] == periods * PERIOD_NS   # one period per answer
+    rise = last.pose.pose.position.z - p.z
+    assert int(counters['refused_thrusters']) + int(counters['refused_commands']) >= 1
+    odom0, _, _ = _run(spawn, 'idle', [0.0] * 8, periods)
+    sink = odom0[-1].pose.pose.position.z - odom0[0].pose.pose.position.z
+    # 80 N up on a 7.35 N heavy robot: 45 mm up in 0.3 s; without thrust: 6 mm down (offline RobotPlant: 44.2 and
+    # -5.7 mm measured; the position noise is 1 mm)
+    assert 0.03 < rise < 0.06 and -0.01 < sink < -0.003, (rise, sink)
