@@ -73,12 +73,12 @@ def main(argv=None) -> int:
         return EXIT_BAD_PARAMS
     import gc
     import signal
-    import time
 
     import rclpy
     from rclpy.executors import ExternalShutdownException
 
     from auvms_sim.common.params import ParamError
+    from auvms_sim.ros.nodeutil import linger
     from auvms_sim.ros.simulator_node import SimulatorNode
 
     from auvms_control.ros.controller_node import ControllerNode
@@ -109,10 +109,7 @@ def main(argv=None) -> int:
         gc.freeze()  # as run_node: what start-up made is never walked by the collector again
         while rclpy.ok() and not sim.finished and not ctrl.finished and not stop:
             executor.spin_once(timeout_sec=0.1)
-        if (sim.finished or ctrl.finished) and not stop:
-            end = time.monotonic() + max(getattr(n, 'linger', 0.3) for n in nodes)
-            while rclpy.ok() and time.monotonic() < end and not stop:
-                executor.spin_once(timeout_sec=0.05)
+        linger(executor, nodes, stop)
         codes = [int(getattr(n, 'exit_code', 0)) for n in (sim, ctrl)]
         code = next((c for c in codes if c), 0)
     except (KeyboardInterrupt, ExternalShutdownException):

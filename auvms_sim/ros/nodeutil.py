@@ -242,6 +242,42 @@ def sim_time_args(argv):
     return [argv[0], '--ros-args', '-p', 'use_sim_time:=true', '--', *argv[1:]]
 
 
+HAND_OVER_FINISHED = 10.0  # s: a node that ended its run waits this long at most for its readers' acknowledgements
+HAND_OVER_STOPPED = 2.0    # s: the same after SIGINT/SIGTERM (the launcher escalates after 5 s)
+
+
+def hand_over(nodes, timeout: float) -> bool:
+    """Wait until every reliable publisher of ``nodes`` has each sample it published acknowledged by its matched
+    readers, for ``timeout`` s at most (False then). A process that exits takes its writers' histories along: the
+    last messages must reach a reader that lags (a recorder starved of CPU) before, or they are lost."""
+    from rclpy.duration import Duration
+    end = time.monotonic() + timeout
+    for node in nodes:
+        for pub in list(node.publishers):
+            left = end - time.monotonic()
+            if left <= 0:
+                return False
+            try:
+                if not pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))):
+                    return False
+            except Exception:  # noqa: BLE001 - a publisher already destroyed: nothing to hand over
+                continue
+    return True
+
+
+def linger(executor, nodes, stop) -> None:
+    """Before a node process exits: spin ``linger`` s (default 0.3) if the run ended by itself (the last
+    callbacks), then hand the last messages over (``hand_over``): up to HAND_OVER_FINISHED s after the end of a
+    run, HAND_OVER_STOPPED s after a stop request."""
+    import rclpy
+    if not stop and any(getattr(n, 'finished', False) for n in nodes):
+        end = time.monotonic() + max(getattr(n, 'linger', 0.3) for n in nodes)
+        while rclpy.ok() and time.monotonic() < end and not stop:
+            executor.spin_once(timeout_sec=0.05)
+    if rclpy.ok():
+        hand_over(nodes, HAND_OVER_STOPPED if stop else HAND_OVER_FINISHED)
+
+
 def run_node(make_node: Callable[[], object], argv=None, usage: str = '', prog: str = 'node',
              sim_time: bool = False) -> int:
     """Run a node until it says it is finished (``node.finished``) or SIGINT/SIGTERM; return the exit code.
@@ -259,7 +295,6 @@ def run_node(make_node: Callable[[], object], argv=None, usage: str = '', prog: 
         argv = sim_time_args(argv)
     import gc
     import signal
-    import time
 
     import rclpy
     from rclpy.executors import ExternalShutdownException
@@ -289,11 +324,7 @@ def run_node(make_node: Callable[[], object], argv=None, usage: str = '', prog: 
         gc.freeze()
         while rclpy.ok() and not node.finished and not stop:
             executor.spin_once(timeout_sec=0.1)
-        if node.finished and not stop:
-            # Let reliable writers hand over the last messages before the process (and its writers) go.
-            end = time.monotonic() + getattr(node, 'linger', 0.3)
-            while rclpy.ok() and time.monotonic() < end and not stop:
-                executor.spin_once(timeout_sec=0.05)
+        linger(executor, [node], stop)
         code = int(getattr(node, 'exit_code', 0))
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

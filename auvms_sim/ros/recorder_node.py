@@ -139,18 +139,20 @@ class SequenceGaps:
     """Samples that did not arrive, from the publication sequence numbers of one topic's messages.
 
     Fast DDS numbers each writer's samples 1, 2, ...; a jump from n to n + k is k - 1 samples lost between writer
-    and bag. The numbers are per writer and the message info does not say which writer sent a sample, so gaps are
-    only counted while the topic has one matched publisher (several writers interleave their numbers); a number
-    that goes back is a new writer (a restarted node) and starts over. ``first`` is the first number seen: 1 when
-    the recorder had the topic from its first sample."""
+    and bag. The numbers are per writer and the message info does not say which writer sent a sample, so a jump
+    counts only if the subscription has one matched publisher at that moment (``writers()``, asked only when a
+    jump is seen: several writers interleave their numbers; a count kept from a periodic graph check lagged
+    behind writers that had just matched, and counted their interleaving as loss); a number that goes back is
+    another writer (or a restarted node) and starts over. ``first`` is the first number seen: 1 when the recorder
+    had the topic from its first sample."""
 
-    __slots__ = ('last', 'first', 'dropped', 'single')
+    __slots__ = ('last', 'first', 'dropped', 'writers')
 
-    def __init__(self):
+    def __init__(self, writers=None):
         self.last = None
         self.first = None
         self.dropped = 0
-        self.single = True  # one matched publisher (updated by the recorder's graph checks)
+        self.writers = writers  # () -> matched publishers now (None: one)
 
     def see(self, seq):
         if seq is None or seq <= 0:  # the RMW gives none
@@ -158,7 +160,7 @@ class SequenceGaps:
         last = self.last
         if self.first is None:
             self.first = seq
-        elif last is not None and seq > last + 1 and self.single:
+        elif last is not None and seq > last + 1 and (self.writers is None or self.writers() <= 1):
             self.dropped += seq - last - 1
         self.last = seq
 
@@ -170,7 +172,7 @@ class _Reading:
 
     def __init__(self, topic, type_name, sub, listed):
         self.topic, self.type_name, self.sub, self.listed = topic, type_name, sub, listed
-        self.gaps = SequenceGaps()
+        self.gaps = SequenceGaps(sub.get_publisher_count)
         self.declared = False
         self.publishers = 0
 
@@ -350,13 +352,12 @@ class Recorder(Node):
 
     def check_matched(self):
         """Log each listed topic's first matched publisher, and once when every listed topic has one; keep each
-        topic's publisher count for SequenceGaps."""
+        topic's publisher count."""
         for r in self.recording.values():
             n = r.sub.get_publisher_count()
             if n and not r.publishers and r.listed:
                 self.get_logger().info(f'matched {r.topic}: {n} publisher{"s" if n > 1 else ""}')
             r.publishers = n
-            r.gaps.single = n <= 1
         if not self._all_matched and all(r.publishers for r in self.recording.values() if r.listed):
             self._all_matched = True
             self.get_logger().info(f'every listed topic has a publisher ({len(self._listed)} topics)')
