@@ -48,6 +48,7 @@ TAIL_LINES = 20
 LOOP_STARTER = 'trajectory'
 RECORDER_MATCH_TIMEOUT = 60.0  # s (x time_scale()) for the recorder to match every publisher before the loop starts
 RECORDER_MATCH_WARN = 10.0     # s after which the missing ones are named (and the wait goes on)
+RECORDED_ACK_PERIOD = 400      # control periods (2 s at 200 Hz): below the writers' qos_depth (500), so none is overwritten
 
 
 _MATCHED = re.compile(r'(?:^|: )matched (\S+): \d+ publishers?$', re.M)  # the recorder's log line
@@ -276,6 +277,8 @@ class Launcher:
         # recorder (and ``observers`` more readers started before them, such as the demo's monitor) are matched.
         for name in ('simulator', 'controller'):
             self.overrides.setdefault(name, {}).setdefault('wait_for_subscribers', 1 + int(observers))
+        # lockstep outruns a starved recorder: every RECORDED_ACK_PERIOD periods the simulator waits for its readers
+        self.overrides['simulator'].setdefault('ack_period', RECORDED_ACK_PERIOD)
         # the trajectory's readers: those observers and the controller
         self.overrides.setdefault(LOOP_STARTER, {}).setdefault(
             'wait_for_subscribers', 1 + int(observers) + ('controller' in self.nodes))

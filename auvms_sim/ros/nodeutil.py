@@ -250,18 +250,23 @@ def hand_over(nodes, timeout: float) -> bool:
     """Wait until every reliable publisher of ``nodes`` has each sample it published acknowledged by its matched
     readers, for ``timeout`` s at most (False then). A process that exits takes its writers' histories along: the
     last messages must reach a reader that lags (a recorder starved of CPU) before, or they are lost."""
+    return wait_acked([pub for node in nodes for pub in list(node.publishers)], timeout)
+
+
+def wait_acked(publishers, timeout: float) -> bool:
+    """Wait until each reliable publisher's samples are acknowledged by all its matched readers, ``timeout`` s
+    at most for all of them together; False on the deadline."""
     from rclpy.duration import Duration
     end = time.monotonic() + timeout
-    for node in nodes:
-        for pub in list(node.publishers):
-            left = end - time.monotonic()
-            if left <= 0:
+    for pub in publishers:
+        left = end - time.monotonic()
+        if left <= 0:
+            return False
+        try:
+            if not pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))):
                 return False
-            try:
-                if not pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))):
-                    return False
-            except Exception:  # noqa: BLE001 - a publisher already destroyed: nothing to hand over
-                continue
+        except Exception:  # noqa: BLE001 - a publisher already destroyed: nothing to hand over
+            continue
     return True
 
 

@@ -60,12 +60,14 @@ from auvms_sim.common import topics
 from auvms_sim.wire import conversions as cv
 from auvms_sim.ros.latency import LatencyMeter
 from auvms_sim.plant.lockstep import FUTURE, STALE, LockstepScheduler
-from auvms_sim.ros.nodeutil import ReaderGate, TypedParameters, defaults_of, field_docs, run_node, start_only_reason, usage_text
+from auvms_sim.ros.nodeutil import (ReaderGate, TypedParameters, defaults_of, field_docs, run_node, start_only_reason, usage_text,
+                                  wait_acked)
 from auvms_sim.common.params import DEFAULT_CONTROL_RATE, PLANT_SECTIONS, ParamError, PlantParams, _f, _i, _s, from_dict
 from auvms_sim.plant.plant import Plant
 from auvms_sim.ros.plant_views import PlanarView, RobotView, clamp
 
 NODE_NAME = 'simulator'
+ACK_TIMEOUT = 5.0  # s: the longest a lockstep run waits for its readers (ack_period) before it goes on
 MODES = ('lockstep', 'free_run')
 
 
@@ -97,6 +99,11 @@ class SimulatorNodeParams:
                                                 'recorder gets the first state); 0 = at once')
     qos_depth: int = _i(500, 'pos', 'keep-last depth of the publishers and subscriptions (observers that fall '
                                     'behind by more than this lose messages)')
+    # Lockstep runs as fast as the machine allows: a recorder starved of CPU for qos_depth periods would find its
+    # oldest states overwritten in the writers' keep-last histories (loaded run 8 of issue 11 lost one that way).
+    ack_period: int = _i(0, 'nonneg', 'lockstep: every this many control periods wait until every reader has '
+                                      'acknowledged every state (keep it below qos_depth: then a lagging recorder '
+                                      'loses none; the launcher sets it when recording); 0 = never')
     robot: str = _s('', None, 'a URDF robot instead of the planar one of the plant sections: its scenario or robot '
                               'YAML (config/scenarios/bluerov2_circle.yaml, bluerov2_heavy_arm.yaml; relative to the '
                               'package config/ if not found); its environment, initial and simulation sections '
@@ -258,7 +265,7 @@ class SimulatorNode(Node):
 
         self.counters = {'steps': 0, 'plant_steps': 0, 'refused_commands': 0, 'refused_thrusters': 0,
                          'refused_joint_torques': 0, 'stale_commands': 0, 'future_commands': 0,
-                         'clamped_commands': 0, 'lockstep_waits': 0,
+                         'clamped_commands': 0, 'lockstep_waits': 0, 'ack_waits': 0, 'ack_timeouts': 0,
                          'command_timeouts': 0, 'plant_rejected_commands': 0, 'parameter_changes_refused': 0}
         # The stamp rules and the lockstep schedule (auvms_sim.plant.lockstep): the latest valid command per input.
         self.schedule = LockstepScheduler(('thrusters', 'joint_torques'))
@@ -474,6 +481,9 @@ class SimulatorNode(Node):
         self.counters['plant_rejected_commands'] += self.plant.rejected_commands - before
         self.counters['steps'] += 1
         self.counters['plant_steps'] += self.cfg.substeps
+        node = self.cfg.node
+        if node.mode == 'lockstep' and node.ack_period and self.counters['steps'] % node.ack_period == 0:
+            self._wait_for_readers()
         self.stamp = cv.time_to_ns(self.plant.t)
         d = self.cfg.node.duration
         self.finished = d > 0 and self.plant.t >= d - 0.5 * self.plant.dt  # (the last state: every topic)
@@ -484,6 +494,14 @@ class SimulatorNode(Node):
             self.get_logger().info(f'duration {d:g} s reached after {self.counters["steps"]} control periods '
                                    f'({self._real_time_factor():.1f}x real time)')
             self._publish_diagnostics()  # the run's final figures, whatever the timer's phase
+
+    def _wait_for_readers(self):
+        """Backpressure (ack_period): the states published so far reach every reader before more are made."""
+        self.counters['ack_waits'] += 1
+        if not wait_acked(self.gate.publishers, ACK_TIMEOUT):
+            self.counters['ack_timeouts'] += 1
+            self._warn('ack', f'a reader has not acknowledged the states within {ACK_TIMEOUT:g} s (a stalled '
+                              f'recorder may lose some) [{self.counters["ack_timeouts"]} so far]', every=5.0)
 
     def _watchdog(self):
         if self.finished or not self.gate.open:
