@@ -53,6 +53,17 @@ def test_full_odometry_and_pose_bytes_equal_rclpy(ns, p, quat, tw, pv, tv):
     pose = deserialize_message(cdr.PoseWriter().encode_pose(ns, p, quat), PoseStamped).pose
     assert [pose.position.x, pose.position.y, pose.position.z] == p
     assert [pose.orientation.x, pose.orientation.y, pose.orientation.z, pose.orientation.w] == quat
+    # read back: the fast path of our own layout and the general one of rclpy's bytes agree, with the checks
+    n = math.sqrt(sum(c * c for c in quat))
+    if n > 0.1 and all(abs(x) < 1e3 for x in p) and all(abs(x) < 10 for x in tw):
+        unit = [c / n for c in quat]
+        r = cdr.Vehicle3DReader()
+        fast = r.read(w.encode_pose(ns, p, unit, tw))
+        full = r.read(serialize_message(cv.odometry_3d_msg(0.0, p, unit, tw)))
+        assert fast[0] == ns and np.allclose(fast[1], [*p, *unit], atol=1e-12) and np.allclose(fast[2], tw)
+        assert np.allclose(full[1], fast[1], atol=1e-12) and np.allclose(full[2], fast[2])
+        with pytest.raises(cv.MessageError, match='unit quaternion'):
+            r.read(w.encode_pose(ns, p, [2 * c for c in unit], tw))
     planar = cv.odometry_msg(0.0, [1, 2, 0.5, 0, 0], [0.1, 0.2, 0.3], [1, 2, 3], [4, 5, 6])
     planar.header.stamp = cv.ns_to_stamp(ns)
     assert same(w.encode(ns, [1, 2, 0.5, 0, 0], [0.1, 0.2, 0.3], [1, 2, 3], [4, 5, 6]), planar)

@@ -520,6 +520,44 @@ class VehicleReader:
         return vehicle_from_fields(_stamp(got[0]), (v[0], v[1]), (v[3], v[4], v[5], v[6]), (v[43], v[44], v[48]))
 
 
+class Vehicle3DReader:
+    """conversions.odometry_to_vehicle_3d(read_odometry(data), frames): a 6-DOF vehicle's odometry (a URDF robot's
+    simulator), fast for encode_pose's layout in these frames."""
+
+    def __init__(self, frame_id: str = WORLD, child_frame_id: str = BASE_LINK):
+        self.frames = (frame_id, child_frame_id)
+        self.match = _Match(OdometryWriter(frame_id, child_frame_id).t)
+
+    def read(self, data):
+        from auvms_sim.wire.conversions import odometry_to_vehicle_3d, vehicle_3d_from_fields
+        got = self.match.slots(data)
+        if got is None:
+            if _foreign_encapsulation(data):
+                from nav_msgs.msg import Odometry
+                return odometry_to_vehicle_3d(_deserialize(data, Odometry, 'odom'), self.frames)
+            return odometry_to_vehicle_3d(read_odometry(data), self.frames)
+        v = got[1].tolist()
+        return vehicle_3d_from_fields(_stamp(got[0]), v[0:3], v[3:7], v[43:49])
+
+
+class SpatialVectorWriter:
+    """geometry_msgs/Vector3Stamped (x, y, z) or WrenchStamped (force, torque: 6) of a URDF robot's controller."""
+
+    def __init__(self, kind: str, frame_id: str):
+        if kind not in ('vector', 'wrench'):
+            raise ValueError(kind)
+        self.n = 3 if kind == 'vector' else 6
+        self.t = Template().header(frame_id).doubles(self.n)
+        self._values = np.zeros(self.n)
+
+    def encode(self, ns: int, values) -> bytes:
+        v = self._values
+        v[:] = 0.0
+        values = np.asarray(values, float)
+        v[:len(values)] = values[:self.n]
+        return self.t.encode(ns, v)
+
+
 class Float64ArrayReader:
     """conversions.float_array_command(read_float64_array(data).data, n): a Float64MultiArray command (fast for the
     empty layout our controller sends)."""

@@ -369,6 +369,31 @@ def vehicle_from_fields(stamp, xy, quaternion, twist) -> tuple[int, np.ndarray, 
     return stamp, np.array([xy[0], xy[1], psi]), np.array(twist, dtype=float)
 
 
+def vehicle_3d_from_fields(stamp, position, quaternion, twist) -> tuple[int, np.ndarray, np.ndarray]:
+    """(stamp ns, [x y z qx qy qz qw] with the quaternion normalized, body twist [u v w p q r]) of a 6-DOF
+    odometry's fields: the same checks as vehicle_from_fields (finite, a unit quaternion, the plausibility bounds,
+    the stamp) on all six degrees of freedom."""
+    _finite('odom pose', (*position, *quaternion))
+    _finite('odom twist', twist)
+    norm = math.sqrt(sum(float(c) * float(c) for c in quaternion))
+    if abs(norm * norm - 1.0) > 1e-3:
+        raise MessageError('odom orientation is not a unit quaternion')
+    _in_range('odom position', position, MAX_POSITION)
+    _in_range('odom linear velocity', twist[:3], MAX_SPEED)
+    _in_range('odom angular velocity', twist[3:], MAX_RATE)
+    pose = np.array([*position, *(float(c) / norm for c in quaternion)], dtype=float)
+    return stamp_ns(stamp), pose, np.array(twist, dtype=float)
+
+
+def odometry_to_vehicle_3d(msg: Odometry, frames: tuple[str, str] | None = None):
+    """vehicle_3d_from_fields of an Odometry (the frames checked as odometry_to_vehicle does)."""
+    if frames is not None:
+        check_frames(msg.header.frame_id, msg.child_frame_id, frames)
+    p, o, tw = msg.pose.pose.position, msg.pose.pose.orientation, msg.twist.twist
+    return vehicle_3d_from_fields(msg.header.stamp, (p.x, p.y, p.z), (o.x, o.y, o.z, o.w),
+                                  (tw.linear.x, tw.linear.y, tw.linear.z, tw.angular.x, tw.angular.y, tw.angular.z))
+
+
 def _name_index(msg_names, what: str) -> dict:
     index = {}
     for i, n in enumerate(msg_names):
