@@ -360,20 +360,23 @@ if __name__ == '__main__':
 
 
 def test_sequence_gaps_count_loss_of_one_writer_only():
-    """A jump in one writer's publication numbers is loss; two writers' interleaved numbers are not (the matched
-    count is asked when the jump is seen: a periodic count lagged behind writers that had just matched)."""
+    """A jump in one writer's publication numbers is loss; the numbers of a topic with several writers are not (it
+    is ``multi`` from the first jump seen with two matched, and stays so: at the end of a run a writer's
+    unmatch comes before its last samples are taken, and the interleaving would read as loss)."""
     from auvms_sim.ros.recorder_node import SequenceGaps
     writers = [1]
     g = SequenceGaps(lambda: writers[0])
     for s in (1, 2, 3, 6, 7):          # 4 and 5 never arrived
         g.see(s)
-    assert (g.first, g.last, g.dropped) == (1, 7, 2)
-    writers[0] = 2
-    for s in (1, 8, 2, 9, 3, 10):      # a second writer joins: its numbers interleave, nothing is lost
-        g.see(s)
-    assert g.dropped == 2
-    writers[0] = 1
-    g.see(1)                           # a restarted node: starts over
+    assert (g.first, g.last, g.dropped, g.multi) == (1, 7, 2, False)
+    g.see(1)                           # a restarted node: starts over, and its gaps count
     g.see(2)
     g.see(5)
     assert g.dropped == 4
+    writers[0] = 2
+    for s in (1, 8, 2, 9, 3, 10):      # a second writer joins: its numbers interleave, nothing is lost
+        g.see(s)
+    writers[0] = 1                     # the other writer gone, its last sample taken after that
+    g.see(4)
+    g.see(14)
+    assert g.dropped == 4 and g.multi

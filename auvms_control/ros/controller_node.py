@@ -114,6 +114,9 @@ class ControllerNodeParams:
     wait_for_subscribers: int = _i(0, 'nonneg', 'answer nothing until every output topic has this many matched '
                                                 'readers (the launcher: the observers started first, so that a '
                                                 'recorder gets the first command); 0 = at once')
+    robot: str = _s('', None, "a URDF robot's scenario or robot YAML (as the simulator's): the law in any "
+                              "dimension (auvms_control.law.general) on it, with the scenario's controller "
+                              "section (the planar controller.* parameters do not apply); 6-DOF odometry in")
 
 
 @dataclass
@@ -122,6 +125,48 @@ class ControllerConfig:
     controller: ControllerParams
     node: ControllerNodeParams
     iface: cv.Interface
+    robot: object = None  # a URDF robot: RobotLaw (its description, law parameters and start), None: planar
+
+    @property
+    def rate(self) -> float:
+        return self.controller.rate if self.robot is None else self.robot.params.rate
+
+    @property
+    def variant(self) -> str:
+        return self.controller.variant if self.robot is None else self.robot.params.variant
+
+    @property
+    def max_gap(self) -> float:
+        return self.controller.max_gap if self.robot is None else self.robot.params.max_gap
+
+
+@dataclass
+class RobotLaw:
+    """What the controller node needs of a URDF robot's scenario."""
+    desc: object      # RobotDescription
+    params: object    # LawParams
+    q0: np.ndarray    # the scenario's start (the warm-up state)
+    seed: int
+
+
+def robot_law(path: str) -> RobotLaw:
+    """The law part of a URDF robot's scenario or robot YAML; ParamError 'robot' (or the bad key)."""
+    from auvms_sim.plant.robot_plant import PLANT_SCENARIO, initial_state, read_scenario, truth_description
+    from auvms_sim.model.dynamics import RobotModel
+    from auvms_sim.common.params import resolve_config
+    from auvms_control.law.general.law import SCENARIO_CONTROLLER, law_params
+    try:
+        found = resolve_config(path)
+    except Exception:  # noqa: BLE001 - named below
+        found = path
+    sections = ('robot', 'environment', 'initial', 'simulation', 'trajectory', 'controller')
+    try:
+        scn = read_scenario(found, {**PLANT_SCENARIO, 'controller': SCENARIO_CONTROLLER}, sections)
+        desc = truth_description(scn)
+    except ParamError as exc:
+        raise ParamError('robot', f'{path}: {exc}') from None
+    q0, _ = initial_state(RobotModel(desc), scn.get('initial'))
+    return RobotLaw(desc, law_params(scn.get('controller')), q0, int(scn['simulation'].get('seed', 1)))
 
 
 def build_config(data: dict) -> ControllerConfig:
@@ -129,12 +174,21 @@ def build_config(data: dict) -> ControllerConfig:
     ctrl = from_dict(ControllerParams, data.get('controller'), 'controller.')
     node = from_dict(ControllerNodeParams,
                      {k: data[k] for k in data if k in ControllerNodeParams.__annotations__})
-    iface = cv.interface_from_dict(data, len(plant.thrusters.x))
+    robot = None
+    if node.robot:
+        robot = robot_law(node.robot)
+        names = ([j.name for j in robot.desc.joints], [t.name for t in robot.desc.thrusters])
+        iface = cv.interface_from_dict(data, len(names[1]), names)
+        if iface.thruster_command_type == 'wrench':
+            raise ParamError('thruster_command_type', 'wrench is for the planar robot only (a URDF robot\'s law '
+                                                      'allocates to its thrusters itself)')
+    else:
+        iface = cv.interface_from_dict(data, len(plant.thrusters.x))
     bad = iface.unstamped_command()
     if node.sync == 'stamp' and bad:
         raise ParamError('sync', f'sync stamp answers each state with commands stamped with it, and {bad} has no '
                                  f'stamp: use sync latest, or joint_state (thrusters: joint_state or wrench)')
-    return ControllerConfig(plant, ctrl, node, iface)
+    return ControllerConfig(plant, ctrl, node, iface, robot)
 
 
 START_ONLY = ('sync',) + cv.INTERFACE_KEYS
@@ -213,13 +267,25 @@ def desired_at(sampler, t: float, wait: bool):
     return sampler.sample(t)
 
 
+def make_law(cfg: ControllerConfig):
+    """The law of the configuration: the planar TaskSpaceController, or a URDF robot's GeneralLaw."""
+    if cfg.robot is None:
+        return TaskSpaceController(cfg.controller, cfg.plant)
+    from auvms_control.law.general.law import GeneralLaw
+    r = cfg.robot
+    return GeneralLaw(r.params, r.desc, 'fast', q0=r.q0, seed=r.seed)
+
+
 def warm_up(cfg: ControllerConfig) -> None:
     """Two updates of a throwaway controller at the initial state: the law's compiled kernels (numba cache) load
     now, not at the first state, which would otherwise wait 0.2-0.8 s for its answer (a hole in a free run)."""
-    ctrl = TaskSpaceController(cfg.controller, cfg.plant)
-    q, zero = np.array(cfg.plant.initial.q, float), np.zeros(2)
-    for t in (0.0, ctrl.period):
-        ctrl.update(t, q, np.zeros(len(q)), zero, zero, zero)
+    ctrl = make_law(cfg)
+    if cfg.robot is None:
+        q, v, zero = np.array(cfg.plant.initial.q, float), np.zeros(5), np.zeros(2)
+    else:
+        q, v, zero = cfg.robot.q0, np.zeros(ctrl.nv), np.zeros(ctrl.m)
+    for t in (0.0, 1.0 / cfg.rate):
+        ctrl.update(t, q, v, zero, zero, zero)
 
 
 # --- the node -----------------------------------------------------------------------------------------------------
@@ -296,9 +362,11 @@ class ControllerNode(Node):
                                       owned=tuple(f'{s}.' for s in PLANT_SECTIONS) + ('controller.',))
         self.cfg = self.params.current()  # ParamError ends the node (exit 2)
         self.params.watch()
-        self.ctrl = TaskSpaceController(self.cfg.controller, self.cfg.plant)
+        self.ctrl = make_law(self.cfg)
+        self.robot = self.cfg.robot is not None
+        self.z0 = 0.0  # a URDF robot: the height of the end effector at the law's start (mu_d's z)
         warm_up(self.cfg)
-        self.seed = self.cfg.plant.simulation.seed
+        self.seed = self.cfg.plant.simulation.seed if self.cfg.robot is None else self.cfg.robot.seed
         iface = self.iface = self.cfg.iface
         self.latest_mode = self.cfg.node.sync == 'latest'
 
@@ -323,12 +391,14 @@ class ControllerNode(Node):
         # Raw, read by auvms_sim.wire.cdr and checked by the conversions (an rclpy Odometry object costs tens of µs).
         self.create_subscription(Odometry, 'odom', self._on_odom, latest, raw=True)
         self.create_subscription(JointState, 'joint_states', self._on_joint_states, latest, raw=True)
-        self.wire_wrench = cdr.PlanarVectorWriter('wrench', iface.base_frame)
-        self.wire_vector = cdr.PlanarVectorWriter('vector', iface.world_frame)
-        self.wire_vehicle = cdr.VehicleReader(iface.world_frame, iface.base_frame)
+        spatial = cdr.SpatialVectorWriter if self.robot else cdr.PlanarVectorWriter
+        self.wire_wrench = spatial('wrench', iface.base_frame)
+        self.wire_vector = spatial('vector', iface.world_frame)
+        self.wire_vehicle = (cdr.Vehicle3DReader if self.robot else cdr.VehicleReader)(iface.world_frame,
+                                                                                      iface.base_frame)
         self.wire_arm = cdr.ArmReader(iface.joint_names, require_velocity=False)
         self.velocity = VelocityEstimator(self.cfg.node.velocity_filter, max(self.cfg.node.max_state_age,
-                                                                            self.cfg.controller.max_gap))
+                                                                            self.cfg.max_gap))
         # Raw: rclpy would build ~10 Python objects per point (~2 ms a message, a stall of the loop); the few
         # numbers needed are read from the bytes (cdr.trajectory_from_cdr).
         self.create_subscription(MultiDOFJointTrajectory, 'trajectory', self._on_trajectory, traj_qos, raw=True)
@@ -350,7 +420,8 @@ class ControllerNode(Node):
         self.pending = None  # a paired state waiting for a trajectory that covers it
         self.last_stamp = None
         self.last_answer = None  # the messages of the last answer, re-sent for a repeated stamp
-        self.last_values = (np.zeros(len(iface.thruster_names)), np.zeros(len(iface.joint_names)), np.zeros(3))
+        self.last_values = (np.zeros(len(iface.thruster_names)), np.zeros(len(iface.joint_names)),
+                            np.zeros(6 if self.robot else 3))
         self.psi_prev = None
         self.started = False
         self.last_state_wall = None
@@ -365,24 +436,31 @@ class ControllerNode(Node):
         if self.latest_mode:
             # On the node's clock (wall, or /clock with use_sim_time): the law's dt and the states' ages are
             # measured on the clock their stamps are on.
-            self.create_timer(1.0 / self.cfg.controller.rate, self._on_tick)
+            self.create_timer(1.0 / self.cfg.rate, self._on_tick)
         else:
             self.create_timer(0.1, self._check_state_timeout, clock=wall)
         self.create_timer(self.cfg.node.diagnostics_period, self._publish_diagnostics, clock=wall)
-        self.get_logger().info(f'variant {self.cfg.controller.variant} at {self.cfg.controller.rate:g} Hz, sync '
+        if self.robot:
+            self.get_logger().info(f'robot {self.cfg.robot.desc.name}: the general law ({self.ctrl.m}-D task, '
+                                   f'{len(iface.thruster_names)} thrusters, {len(iface.joint_names)} joints)')
+        self.get_logger().info(f'variant {self.cfg.variant} at {self.cfg.rate:g} Hz, sync '
                                f'{self.cfg.node.sync}, commands {iface.thruster_command_type} / '
                                f'{iface.joint_command_type}')
 
     # --- parameters -------------------------------------------------------------------------------------------
     def _on_params_changed(self, cfg, names):
         old = self.ctrl
+        cfg.robot = self.cfg.robot  # (start only: the URDF robot's law is its scenario's)
         self.cfg = cfg
-        if any(n.startswith('controller.') for n in names):
+        if self.robot and any(n.startswith('controller.') for n in names):
+            self.get_logger().warning("controller.* parameters do not apply to a URDF robot's law (its scenario's "
+                                      'controller section does): unchanged')
+        elif any(n.startswith('controller.') for n in names):
             new = TaskSpaceController(cfg.controller, cfg.plant)
             new.continue_from(old)  # the one place a run is carried over (integrators, estimator, counters)
             self.ctrl = new
         self.velocity.tau = cfg.node.velocity_filter
-        self.velocity.max_gap = max(cfg.node.max_state_age, cfg.controller.max_gap)
+        self.velocity.max_gap = max(cfg.node.max_state_age, cfg.max_gap)
         self.get_logger().info(f'parameters changed: {", ".join(sorted(names))}')
 
     def _warn(self, key, text, every=2.0):
@@ -569,12 +647,19 @@ class ControllerNode(Node):
                     self._warn('wait', f'no trajectory covers t = {t:.3f} s: zero commands', every=5.0)
                 self._publish_zero(stamp)
             return
-        q, qd = cv.state_from_messages(pose, nu, pos, vel, self.psi_prev)
-        self.psi_prev = q[2]
+        if self.robot:  # q = [position, quaternion, joints], v = [body twist, joint rates]
+            q, qd = np.concatenate([pose, pos]), np.concatenate([nu, vel])
+        else:
+            q, qd = cv.state_from_messages(pose, nu, pos, vel, self.psi_prev)
+            self.psi_prev = q[2]
         if not self.started:
             self.ctrl.reset(q, self.seed)
+            if self.robot:  # the desired path lies in the horizontal plane through the start (as the offline loop)
+                self.z0 = float(self.ctrl.task.end_effector(q)[2])
             self.started = True
             self.counters['resets'] += 1
+        if self.robot:
+            desired = [np.append(x, z) for x, z in zip(desired, (self.z0, 0.0, 0.0))]
         out = self.ctrl.update(t, q, qd, *desired)
         self.counters['states'] += 1
         self._publish(stamp, out.thrusters, out.joint_torques, out.applied_wrench)
@@ -598,7 +683,7 @@ class ControllerNode(Node):
     def _publish_zero(self, stamp):
         self.counters['zero_outputs'] += 1
         self._publish(stamp, np.zeros(len(self.iface.thruster_names)), np.zeros(len(self.iface.joint_names)),
-                      np.zeros(3))
+                      np.zeros(6 if self.robot else 3))
 
     def _check_state_timeout(self):
         if self.last_state_wall is None or self.timed_out or self.pending is not None:
@@ -614,7 +699,7 @@ class ControllerNode(Node):
         self.counters['parameter_changes_refused'] = self.params.refused
         c = dict(self.counters)
         c.update({f'law_{k}': v for k, v in self.ctrl.stats.items()})
-        c['variant'] = self.cfg.controller.variant
+        c['variant'] = self.cfg.variant
         c['sync'] = self.cfg.node.sync
         c['joint_velocity'] = 'estimated' if self.velocity_estimated else 'measured'
         now = self._clock_ns()

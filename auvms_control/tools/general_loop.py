@@ -39,21 +39,14 @@ from auvms_sim.model import dynamics as D
 from auvms_sim.model import kernel as Kn
 from auvms_sim.plant.robot_plant import PLANT_SCENARIO, RobotPlant, initial_state, read_scenario, truth_description
 
-from auvms_control.law.general.law import VARIANTS, GeneralLaw, law_params
+from auvms_control.law.general.law import SCENARIO_CONTROLLER, VARIANTS, GeneralLaw, law_params
 
 # The issue-12 scenario (config/scenarios/bluerov2_circle.yaml holds the same numbers, with comments).
 DEFAULT_SCENARIO = {
     **PLANT_SCENARIO,  # environment, initial, simulation: the plant layer's
     'trajectory': {'mode': 'circle', 'radius': 0.3, 'period': 30.0, 'direction': 'ccw',
                    'start_angle': -math.pi / 2, 'laps': 1.0, 'smooth_time': 2.0},
-    'controller': {'variant': 'paper_nullspace', 'rate': 200.0, 'model_scale': 0.8,
-                   'gamma': 2.0, 'kc': 3.0, 'ko': 40.0, 'pid_kp': 400.0, 'pid_ki': 400.0, 'pid_kd': 100.0,
-                   'integral_limit': 0.05, 'estimate_limit': 200.0, 'initial_estimate': 5.0,
-                   'posture': [0.0, 0.5, -1.0, 0.0], 'attitude': [0.0, 0.0],
-                   'nullspace_stiffness': {'position': 4.0, 'attitude': 16.0, 'joints': 16.0},
-                   'nullspace_damping': {'position': 4.0, 'attitude': 8.0, 'joints': 8.0},
-                   'nullspace_integral': {'position': 1.0, 'attitude': 4.0, 'joints': 4.0},
-                   'nullspace_integral_limit': 0.2},
+    'controller': SCENARIO_CONTROLLER,  # the law's (the controller node reads the same)
 }
 SECTIONS = ('robot', 'environment', 'initial', 'simulation', 'trajectory', 'controller')
 

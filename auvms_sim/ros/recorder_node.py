@@ -139,20 +139,22 @@ class SequenceGaps:
     """Samples that did not arrive, from the publication sequence numbers of one topic's messages.
 
     Fast DDS numbers each writer's samples 1, 2, ...; a jump from n to n + k is k - 1 samples lost between writer
-    and bag. The numbers are per writer and the message info does not say which writer sent a sample, so a jump
-    counts only if the subscription has one matched publisher at that moment (``writers()``, asked only when a
-    jump is seen: several writers interleave their numbers; a count kept from a periodic graph check lagged
-    behind writers that had just matched, and counted their interleaving as loss); a number that goes back is
-    another writer (or a restarted node) and starts over. ``first`` is the first number seen: 1 when the recorder
-    had the topic from its first sample."""
+    and bag. The numbers are per writer and the message info does not say which writer sent a sample, so a topic
+    that has had several matched writers at once (``writers()``, asked when a jump is seen, and the recorder's
+    periodic graph checks) is ``multi`` from then on and its gaps are not counted: their numbers interleave, and
+    a matched count lags the samples in both directions (writers just matched, or just gone at the end of a run,
+    while their last samples are still being taken). A number that goes back is another writer or a restarted
+    node and starts over. ``first`` is the first number seen: 1 when the recorder had the topic from its first
+    sample."""
 
-    __slots__ = ('last', 'first', 'dropped', 'writers')
+    __slots__ = ('last', 'first', 'dropped', 'writers', 'multi')
 
     def __init__(self, writers=None):
         self.last = None
         self.first = None
         self.dropped = 0
         self.writers = writers  # () -> matched publishers now (None: one)
+        self.multi = False
 
     def see(self, seq):
         if seq is None or seq <= 0:  # the RMW gives none
@@ -160,8 +162,11 @@ class SequenceGaps:
         last = self.last
         if self.first is None:
             self.first = seq
-        elif last is not None and seq > last + 1 and (self.writers is None or self.writers() <= 1):
-            self.dropped += seq - last - 1
+        elif last is not None and seq > last + 1 and not self.multi:
+            if self.writers is not None and self.writers() > 1:
+                self.multi = True
+            else:
+                self.dropped += seq - last - 1
         self.last = seq
 
 
@@ -358,6 +363,8 @@ class Recorder(Node):
             if n and not r.publishers and r.listed:
                 self.get_logger().info(f'matched {r.topic}: {n} publisher{"s" if n > 1 else ""}')
             r.publishers = n
+            if n > 1:
+                r.gaps.multi = True
         if not self._all_matched and all(r.publishers for r in self.recording.values() if r.listed):
             self._all_matched = True
             self.get_logger().info(f'every listed topic has a publisher ({len(self._listed)} topics)')
@@ -410,7 +417,7 @@ class Recorder(Node):
 
     @property
     def dropped(self):
-        return sum(r.gaps.dropped for r in self.recording.values())
+        return sum(r.gaps.dropped for r in self.recording.values() if not r.gaps.multi)
 
     def publish_diagnostics(self):
         counts = self.writer.counts
@@ -422,7 +429,7 @@ class Recorder(Node):
                     + (f', {dropped} dropped' if dropped else ''))
         status.values = [KeyValue(key=t, value=str(counts.get(t, 0))) for t in sorted(self.recording)] + [
             KeyValue(key=f'{t} dropped', value=str(r.gaps.dropped))
-            for t, r in sorted(self.recording.items()) if r.gaps.dropped] + [
+            for t, r in sorted(self.recording.items()) if r.gaps.dropped and not r.gaps.multi] + [
             KeyValue(key='messages', value=str(self.writer.message_count)),
             KeyValue(key='dropped_samples', value=str(dropped)),
             KeyValue(key='chunks_written', value=str(self.writer.chunks_written)),
@@ -444,7 +451,8 @@ class Recorder(Node):
                  f'{self.dropped} dropped samples')
         for topic, r in sorted(self.recording.items()):
             g = r.gaps
-            seq = '' if g.first is None else f' (sequence {g.first}..{g.last}, {g.dropped} dropped)'
+            seq = '' if g.first is None else (' (several writers: gaps not counted)' if g.multi else
+                                              f' (sequence {g.first}..{g.last}, {g.dropped} dropped)')
             log.info(f'  {topic}: {counts.get(topic, 0)}{seq}')
 
     def destroy_node(self):

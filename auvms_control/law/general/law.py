@@ -87,6 +87,18 @@ class LawParams:
         return self.nullspace or self.variant == 'paper_nullspace'
 
 
+# The controller section of the issue-12 scenario (config/scenarios/bluerov2_circle.yaml holds the same numbers):
+# what the offline loop and the controller node use on a URDF robot unless a scenario file says otherwise.
+SCENARIO_CONTROLLER = {'variant': 'paper_nullspace', 'rate': 200.0, 'model_scale': 0.8,
+                       'gamma': 2.0, 'kc': 3.0, 'ko': 40.0, 'pid_kp': 400.0, 'pid_ki': 400.0, 'pid_kd': 100.0,
+                       'integral_limit': 0.05, 'estimate_limit': 200.0, 'initial_estimate': 5.0,
+                       'posture': [0.0, 0.5, -1.0, 0.0], 'attitude': [0.0, 0.0],
+                       'nullspace_stiffness': {'position': 4.0, 'attitude': 16.0, 'joints': 16.0},
+                       'nullspace_damping': {'position': 4.0, 'attitude': 8.0, 'joints': 8.0},
+                       'nullspace_integral': {'position': 1.0, 'attitude': 4.0, 'joints': 4.0},
+                       'nullspace_integral_limit': 0.2}
+
+
 def law_params(data: dict | None, prefix: str = 'controller.') -> LawParams:
     """LawParams from a mapping; unknown keys and bad variants raise ParamError naming the key."""
     data = dict(data or {})
