@@ -71,3 +71,46 @@ def test_urdf_robot_simulator_in_lockstep(spawn):
     # 80 N up on a 7.35 N heavy robot: 45 mm up in 0.3 s; without thrust: 6 mm down (offline RobotPlant: 44.2 and
     # -5.7 mm measured; the position noise is 1 mm)
     assert 0.03 < rise < 0.06 and -0.01 < sink < -0.003, (rise, sink)
+
+
+def test_urdf_robot_closed_loop_over_ros(spawn):
+    """The BlueROV2 + arm's circle over ROS: simulator, controller (both ``robot:=`` the issue-12 scenario) and
+    trajectory node as processes in lockstep. The true end effector follows the circle of the streamed trajectory
+    in the horizontal plane through its start: 3-D RMS error after 8 s below 5 mm (issue 12's target; the offline
+    loop has 0.51 mm after 10 s), and the vehicle holds its depth."""
+    from geometry_msgs.msg import PoseStamped
+    from nav_msgs.msg import Odometry
+    from trajectory_msgs.msg import MultiDOFJointTrajectory
+    from auvms_control.trajectory.planner import sampler_from_msg
+    duration = 14.0
+    robot = {'robot': SCENARIO}
+    probe = Probe('closed_loop')
+    try:
+        ee = probe.record(PoseStamped, 'ground_truth/end_effector/pose', depth=5000)
+        odom = probe.record(Odometry, 'ground_truth/odom', depth=5000)
+        traj = probe.record(MultiDOFJointTrajectory, 'trajectory', depth=500, latched=True)
+        node_proc(spawn, 'controller', overrides=robot)
+        sim = node_proc(spawn, 'simulator', overrides={**robot, 'duration': duration})
+        node_proc(spawn, 'trajectory', overrides={'trajectory.radius': 0.3, 'trajectory.period': 30.0})
+        done = probe.spin_until(lambda: ee and stamp_of(ee[-1][1]) >= int(duration * 1e9), 240.0)
+        assert done, f'the run did not reach {duration} s:\n{sim.output()[1][-3000:]}'
+        probe.spin(0.5)
+    finally:
+        probe.close()
+    samplers = [sampler_from_msg(m) for _, m in traj]
+    assert samplers, 'no trajectory'
+    z0 = next(m.pose.position.z for _, m in ee if stamp_of(m) == 0) if any(stamp_of(m) == 0 for _, m in ee) \
+        else ee[0][1].pose.position.z
+    errors = []
+    for _, m in ee:
+        t = stamp_of(m) / 1e9
+        if t < 8.0:
+            continue
+        s = next(s for s in reversed(samplers) if s.t_start <= t + 1e-9)
+        xy, _, _ = s.sample(t)
+        p = m.pose.position
+        errors.append(math.sqrt((xy[0] - p.x) ** 2 + (xy[1] - p.y) ** 2 + (z0 - p.z) ** 2))
+    rms = math.sqrt(sum(e * e for e in errors) / len(errors))
+    depth = [o.pose.pose.position.z for _, o in odom]
+    assert len(errors) > 500 and rms < 5e-3, (len(errors), rms)
+    assert max(depth) - min(depth) < 0.05, (min(depth), max(depth))

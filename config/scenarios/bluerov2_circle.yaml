@@ -1,9 +1,9 @@
 # Issue 12: the BlueROV2 Heavy + arm holding depth and attitude while its end effector draws a 0.3 m circle in
 # 30 s in the horizontal plane (the planar circle's 2 s smooth start and stop), under a 0.2 m/s current, a
 # constant disturbance, 20 % model error, sensor noise, thruster and motor lag.
-# Read by auvms_control.tools.general_loop (python -m auvms_control.tools.general_loop --scenario <this file>); every key
-# here replaces the same key of loop.DEFAULT_SCENARIO (which holds these numbers). Not a ROS parameter file (the
-# nodes do not run the general model yet: docs/robot_model.md, "The law in any dimension").
+# Read by auvms_control.tools.general_loop (python -m auvms_control.tools.general_loop --scenario <this file>; every
+# key here replaces the same key of its DEFAULT_SCENARIO, which holds these numbers) and, as the parameter
+# robot:=<this file>, by the simulator and controller nodes (docs/robot_model.md). Not a ROS parameter file.
 robot: ../bluerov2_heavy_arm.yaml       # the robot YAML (URDF + hydrodynamics, thrusters, motors, sensors)
 
 environment:                            # the truth (replaces the robot YAML's environment values)
