@@ -114,3 +114,17 @@ def test_urdf_robot_closed_loop_over_ros(spawn):
     depth = [o.pose.pose.position.z for _, o in odom]
     assert len(errors) > 500 and rms < 5e-3, (len(errors), rms)
     assert max(depth) - min(depth) < 0.05, (min(depth), max(depth))
+
+
+def test_launcher_robot_option_sets_every_node():
+    """``--robot``: the simulator and controller get the scenario (absolute), the trajectory node its trajectory
+    section, the state publisher the robot's URDF; a -p override given first wins; a bad file is a ParamError."""
+    from auvms_control.tools.launch import robot_overrides
+    from auvms_sim.common.params import ParamError
+    per = {'trajectory': {'trajectory.radius': 0.5}}
+    robot_overrides('scenarios/bluerov2_circle.yaml', per)
+    assert per['simulator']['robot'] == per['controller']['robot'] == SCENARIO
+    assert per['trajectory']['trajectory.radius'] == 0.5 and per['trajectory']['trajectory.period'] == 30.0
+    assert per['state_publisher']['robot_description_file'].endswith('config/bluerov2_heavy_arm.urdf')
+    with pytest.raises(ParamError):
+        robot_overrides('no_such_scenario.yaml', {})

@@ -403,6 +403,21 @@ def _overrides(items):
     return per, common
 
 
+def robot_overrides(path: str, per: dict) -> None:
+    """A URDF robot's run: ``robot`` for the simulator and controller, the scenario's trajectory section for the
+    trajectory node, the robot's URDF for the state publisher (``-p`` overrides win); ParamError for a bad
+    scenario."""
+    from auvms_control.tools.general_loop import load_scenario
+    path = resolve_config(path)  # absolute: the nodes read the same file
+    scn = load_scenario(path)
+    for node in ('simulator', 'controller'):
+        per.setdefault(node, {}).setdefault('robot', path)
+    for key, value in (scn.get('trajectory') or {}).items():
+        per.setdefault('trajectory', {}).setdefault(f'trajectory.{key}', value)
+    from auvms_sim.model.description import load_description
+    per.setdefault('state_publisher', {}).setdefault('robot_description_file', load_description(scn['robot']).urdf)
+
+
 def _sigterm_as_interrupt():
     import signal
 
@@ -430,6 +445,9 @@ def main(argv=None) -> int:
                     help='run the simulator and controller SCHED_FIFO at priority N (1..99; 0 = off, the default): '
                          'free-run latency without the other processes in the way; in lockstep the two can starve '
                          'a recorder on a 2-core machine')
+    ap.add_argument('--robot', metavar='SCENARIO',
+                    help="a URDF robot's scenario or robot YAML (config/scenarios/bluerov2_circle.yaml): the "
+                         "simulator and controller run it (robot:=), the trajectory node its trajectory section")
     ap.add_argument('-p', dest='params', action='append', metavar='[NODE:]NAME:=VALUE',
                     help='parameter override for one node or all')
     args = ap.parse_args(argv)
@@ -441,6 +459,12 @@ def main(argv=None) -> int:
         ap.error(str(exc))
     if args.seed is not None:
         common['simulation.seed'] = args.seed
+    if args.robot:
+        try:
+            robot_overrides(args.robot, per)
+        except ParamError as exc:
+            print(f'launch: bad robot: {exc}', file=sys.stderr)
+            return 2
     sim = per.setdefault('simulator', {})
     sim.setdefault('duration', float(args.duration))
     sim.setdefault('mode', 'free_run' if args.free_run else 'lockstep')
