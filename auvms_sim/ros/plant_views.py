@@ -11,26 +11,15 @@ from auvms_sim.wire import cdr
 from auvms_sim.wire import conversions as cv
 
 
-class PlanarView:
-    """The paper's planar robot: pose (x, y, psi), twist (u, v, r), two joints, four thrusters."""
-
-    markers = True
+class _View:
+    """What both views share: the plant, its time, step and refusals, and the writers of the state topics."""
 
     def __init__(self, plant, iface: cv.Interface):
         self.plant = plant
-        p = plant.params
-        self.pose_var = [s * s for s in p.sensors.pose_noise]
-        self.twist_var = [s * s for s in p.sensors.velocity_noise]
-        self.B = plant.B
-        self.limits = {'thrusters': (-p.thrusters.max_force, p.thrusters.max_force),
-                       'joint_torques': (-p.motors.max_torque, p.motors.max_torque)}
         self.odom = cdr.OdometryWriter(iface.world_frame, iface.base_frame)
         self.arm = cdr.JointStateWriter(iface.joint_names)
         self.pose = cdr.PoseWriter(iface.world_frame)
         self.thrust = cdr.JointStateWriter(iface.thruster_names, positions=False, velocities=False)
-        v = p.model.vehicle
-        self.hull = (v.length, v.width, v.height)
-        self.link_radii = list(p.model.arm.link_radii)
 
     @property
     def t(self) -> float:
@@ -43,6 +32,24 @@ class PlanarView:
     @property
     def rejected_commands(self) -> int:
         return self.plant.rejected_commands
+
+
+class PlanarView(_View):
+    """The paper's planar robot: pose (x, y, psi), twist (u, v, r), two joints, four thrusters."""
+
+    markers = True
+
+    def __init__(self, plant, iface: cv.Interface):
+        super().__init__(plant, iface)
+        p = plant.params
+        self.pose_var = [s * s for s in p.sensors.pose_noise]
+        self.twist_var = [s * s for s in p.sensors.velocity_noise]
+        self.B = plant.B
+        self.limits = {'thrusters': (-p.thrusters.max_force, p.thrusters.max_force),
+                       'joint_torques': (-p.motors.max_torque, p.motors.max_torque)}
+        v = p.model.vehicle
+        self.hull = (v.length, v.width, v.height)
+        self.link_radii = list(p.model.arm.link_radii)
 
     def reset(self):
         self.measurement = self.plant.reset()
@@ -79,36 +86,20 @@ class PlanarView:
                               frame_id=frame_id)
 
 
-class RobotView:
+class RobotView(_View):
     """A URDF robot: full 6-DOF odometry (position, unit quaternion, body twist), its joints and thrusters."""
 
     markers = False  # (viewers draw it from robot_description and /tf: the state publisher)
 
     def __init__(self, plant, iface: cv.Interface):
-        self.plant = plant
+        super().__init__(plant, iface)
         s = plant.desc.sensors
         self.pose_var = np.concatenate([np.square(s.position_noise), np.square(s.attitude_noise)])
         self.twist_var = np.square(s.velocity_noise)
         m = plant.model
         self.B = m.B
         self.limits = {'thrusters': (m.thrust_min, m.thrust_max), 'joint_torques': (-m.torque_max, m.torque_max)}
-        self.odom = cdr.OdometryWriter(iface.world_frame, iface.base_frame)
-        self.arm = cdr.JointStateWriter(iface.joint_names)
-        self.pose = cdr.PoseWriter(iface.world_frame)
-        self.thrust = cdr.JointStateWriter(iface.thruster_names, positions=False, velocities=False)
         self._q0, self._v0 = plant.q.copy(), plant.v.copy()  # the scenario's start (reset goes back to it)
-
-    @property
-    def t(self) -> float:
-        return self.plant.t
-
-    @property
-    def dt(self) -> float:
-        return self.plant.dt
-
-    @property
-    def rejected_commands(self) -> int:
-        return self.plant.rejected_commands
 
     def reset(self):
         self.measurement = self.plant.reset(self._q0, self._v0)
