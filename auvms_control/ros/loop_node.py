@@ -62,7 +62,7 @@ def _overrides(values: dict):
 
 def main(argv=None) -> int:
     argv = list(sys.argv if argv is None else argv)
-    from auvms_sim.ros.nodeutil import EXIT_BAD_PARAMS, make_executor, ros_init_problem, wants_help
+    from auvms_sim.ros.nodeutil import EXIT_BAD_PARAMS, run_nodes, wants_help
     if wants_help(argv):
         sys.stdout.write(USAGE)
         return 0
@@ -71,60 +71,15 @@ def main(argv=None) -> int:
     except ValueError as exc:
         print(f'loop: {exc}', file=sys.stderr)
         return EXIT_BAD_PARAMS
-    import gc
-    import signal
 
-    import rclpy
-    from rclpy.executors import ExternalShutdownException
+    def make(nodes):
+        from auvms_sim.ros.simulator_node import SimulatorNode
 
-    from auvms_sim.common.params import ParamError
-    from auvms_sim.ros.nodeutil import linger
-    from auvms_sim.ros.simulator_node import SimulatorNode
-
-    from auvms_control.ros.controller_node import ControllerNode
-
-    problem = ros_init_problem(rest)
-    if problem:
-        print(f'loop: cannot start: {problem}', file=sys.stderr)
-        return EXIT_BAD_PARAMS
-    stop = []
-    previous = {sig: signal.signal(sig, lambda signum, frame: stop.append(signum))
-                for sig in (signal.SIGINT, signal.SIGTERM)}
-    nodes = []
-    code = 0
-    try:
-        try:
-            # The controller first: its subscriptions exist when the simulator publishes its first state.
-            ctrl = ControllerNode(parameter_overrides=_overrides(own['controller']))
-            nodes.append(ctrl)
-            sim = SimulatorNode(parameter_overrides=_overrides(own['simulator']))
-            nodes.append(sim)
-        except ParamError as exc:
-            print(f'loop: bad parameter {exc.key}: {exc.reason}', file=sys.stderr)
-            return EXIT_BAD_PARAMS
-        executor = make_executor()
-        for n in nodes:
-            executor.add_node(n)
-        gc.collect()
-        gc.freeze()  # as run_node: what start-up made is never walked by the collector again
-        while rclpy.ok() and not sim.finished and not ctrl.finished and not stop:
-            executor.spin_once(timeout_sec=0.1)
-        linger(executor, nodes, stop)
-        codes = [int(getattr(n, 'exit_code', 0)) for n in (sim, ctrl)]
-        code = next((c for c in codes if c), 0)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        for n in reversed(nodes):
-            try:
-                n.on_shutdown()
-            except Exception as exc:  # noqa: BLE001 - a shutdown report must not turn into a traceback
-                print(f'loop: error at shutdown of {n.get_name()}: {exc}', file=sys.stderr)
-            n.destroy_node()
-        rclpy.try_shutdown()
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
-    return code
+        from auvms_control.ros.controller_node import ControllerNode
+        # The controller first: its subscriptions exist when the simulator publishes its first state.
+        nodes.append(ControllerNode(parameter_overrides=_overrides(own['controller'])))
+        nodes.append(SimulatorNode(parameter_overrides=_overrides(own['simulator'])))
+    return run_nodes(make, rest, USAGE, 'loop')
 
 
 if __name__ == '__main__':

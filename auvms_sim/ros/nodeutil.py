@@ -292,6 +292,14 @@ def run_node(make_node: Callable[[], object], argv=None, usage: str = '', prog: 
     that cannot be read ('<prog>: cannot start: <reason>'). ``sim_time``: the node runs on /clock unless the
     command line says otherwise.
     """
+    return run_nodes(lambda nodes: nodes.append(make_node()), argv, usage, prog, sim_time)
+
+
+def run_nodes(make_nodes: Callable[[list], None], argv=None, usage: str = '', prog: str = 'node',
+              sim_time: bool = False) -> int:
+    """run_node for several nodes in one process and one executor (the composed loop): ``make_nodes(nodes)``
+    appends them (those made before a ParamError are cleaned up); the run ends when one is finished. The exit
+    code is the first non-zero one in their order."""
     argv = list(sys.argv if argv is None else argv)
     if wants_help(argv):
         sys.stdout.write(usage)
@@ -313,32 +321,33 @@ def run_node(make_node: Callable[[], object], argv=None, usage: str = '', prog: 
         return EXIT_BAD_PARAMS
     previous = {sig: signal.signal(sig, lambda signum, frame: stop.append(signum))
                 for sig in (signal.SIGINT, signal.SIGTERM)}
-    node = None
+    nodes = []
     code = 0
     try:
         try:
-            node = make_node()
+            make_nodes(nodes)
         except ParamError as exc:
             print(f'{prog}: bad parameter {exc.key}: {exc.reason}', file=sys.stderr)
             return EXIT_BAD_PARAMS
         executor = make_executor()
-        executor.add_node(node)
-        # Everything made at start (modules, compiled kernels, the node) is never garbage: out of the collector's
+        for node in nodes:
+            executor.add_node(node)
+        # Everything made at start (modules, compiled kernels, the nodes) is never garbage: out of the collector's
         # sight, a full collection no longer walks it (a pause of milliseconds in the loop otherwise).
         gc.collect()
         gc.freeze()
-        while rclpy.ok() and not node.finished and not stop:
+        while rclpy.ok() and not any(n.finished for n in nodes) and not stop:
             executor.spin_once(timeout_sec=0.1)
-        linger(executor, [node], stop)
-        code = int(getattr(node, 'exit_code', 0))
+        linger(executor, nodes, stop)
+        code = next((c for c in (int(getattr(n, 'exit_code', 0)) for n in nodes) if c), 0)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
-        if node is not None:
+        for node in reversed(nodes):
             try:
                 node.on_shutdown()
             except Exception as exc:  # noqa: BLE001 - a shutdown report must not turn into a traceback
-                print(f'{prog}: error at shutdown: {exc}', file=sys.stderr)
+                print(f'{prog}: error at shutdown of {node.get_name()}: {exc}', file=sys.stderr)
             node.destroy_node()
         rclpy.try_shutdown()
         for sig, handler in previous.items():
