@@ -3,6 +3,7 @@ import numpy as np
 import pytest
 
 from auvms_sim.model import fastdyn as F
+from auvms_sim.model.linalg import cholesky_solve
 from auvms_sim.model.actuators import thruster_matrix
 from auvms_sim.model.planar import AUVMSModel
 from auvms_sim.common.params import ModelParams, from_dict, plant_params
@@ -85,7 +86,7 @@ def test_cholesky_solve():
     M = A @ A.T + 5 * np.eye(5)
     b = rng.normal(size=5)
     x = b.copy()
-    F.cholesky_solve(M.copy(), x)
+    cholesky_solve(M.copy(), x)
     assert np.abs(M @ x - b).max() < 1e-12
 
 

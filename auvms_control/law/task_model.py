@@ -15,6 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from auvms_sim.model import fastdyn
+from auvms_sim.model.linalg import cholesky_solve
 from auvms_sim.model.planar import NQ, AUVMSModel
 
 njit = fastdyn.njit
@@ -90,7 +91,7 @@ def _inertia_terms(q, qd, P, M, n, mu, J, jdqd, X, M_mu):
     for c in range(2):
         Mc = M.copy()
         b = J[c].copy()
-        fastdyn.cholesky_solve(Mc, b)
+        cholesky_solve(Mc, b)
         for i in range(NQ):
             X[i, c] = b[i]
     a = b_ = d = 0.0

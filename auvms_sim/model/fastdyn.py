@@ -25,6 +25,7 @@ except ImportError:  # the kernel still runs (slowly) as plain Python
         return f
     HAVE_NUMBA = False
 
+from auvms_sim.model.linalg import cholesky_solve
 from auvms_sim.model.planar import AUVMSModel, _GL_S, _GL_W
 
 # Layout of the packed parameter vector.
@@ -271,38 +272,6 @@ def _forward_dynamics(q, qd, tau, P, qdd, M, n, W):
     for i in range(5):
         qdd[i] = tau[i] - n[i]
     cholesky_solve(M, qdd)
-
-
-@njit
-def cholesky_solve(M, b):
-    """Solve M x = b in place (b <- x) for the symmetric positive definite M (overwritten by its factor).
-
-    Written out because numba's np.linalg needs SciPy's LAPACK, and a 5x5 Cholesky is a dozen lines.
-    """
-    nn = M.shape[0]
-    for j in range(nn):
-        d = M[j, j]
-        for k in range(j):
-            d -= M[j, k] * M[j, k]
-        if d <= 0.0:
-            raise ValueError('mass matrix is not positive definite')
-        d = np.sqrt(d)
-        M[j, j] = d
-        for i in range(j + 1, nn):
-            v = M[i, j]
-            for k in range(j):
-                v -= M[i, k] * M[j, k]
-            M[i, j] = v / d
-    for i in range(nn):           # L y = b
-        v = b[i]
-        for k in range(i):
-            v -= M[i, k] * b[k]
-        b[i] = v / M[i, i]
-    for i in range(nn - 1, -1, -1):  # L^T x = y
-        v = b[i]
-        for k in range(i + 1, nn):
-            v -= M[k, i] * b[k]
-        b[i] = v / M[i, i]
 
 
 @njit

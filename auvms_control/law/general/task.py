@@ -42,6 +42,7 @@ from auvms_sim.model import dynamics as D
 from auvms_sim.model import kernel as Kn
 from auvms_sim.model import kinematics as Kin
 from auvms_sim.model.description import RobotDescription
+from auvms_sim.model.linalg import cholesky_factor, factor_solve
 
 MDOT_STEP = 1e-4  # s: q (+) +-h v, as the planar task model
 N_MASK = Kn.T_RIGID | Kn.T_ADDED | Kn.T_DAMP | Kn.T_RESTORE | Kn.T_FRICTION  # n(q, v): no input, no disturbance
@@ -215,41 +216,16 @@ def _inverse(A, out):
 
 
 @Kn.njit
-def _cholesky(L):
-    """L <- its lower Cholesky factor (in place; ValueError if M is not positive definite, as LinAlgError)."""
-    nn = L.shape[0]
-    for j in range(nn):
-        d = L[j, j]
-        for k in range(j):
-            d -= L[j, k] * L[j, k]
-        if not d > 0.0:
-            raise ValueError('mass matrix is not positive definite')
-        d = np.sqrt(d)
-        L[j, j] = d
-        for i in range(j + 1, nn):
-            s = L[i, j]
-            for k in range(j):
-                s -= L[i, k] * L[j, k]
-            L[i, j] = s / d
-
-
-@Kn.njit
 def _inertia_of(M, J, L, X, M_mu):
     """X = M^-1 J^T (one Cholesky factor L of M, m solves), M_mu = (J X)^-1, not symmetrized."""
     m, nv = J.shape
     L[:, :] = M
-    _cholesky(L)
+    cholesky_factor(L)
+    col = np.empty(nv)
     for c in range(m):
-        for i in range(nv):           # L y = J[c]
-            s = J[c, i]
-            for k in range(i):
-                s -= L[i, k] * X[k, c]
-            X[i, c] = s / L[i, i]
-        for i in range(nv - 1, -1, -1):   # L^T x = y
-            s = X[i, c]
-            for k in range(i + 1, nv):
-                s -= L[k, i] * X[k, c]
-            X[i, c] = s / L[i, i]
+        col[:] = J[c]
+        factor_solve(L, col)
+        X[:, c] = col
     A = np.empty((m, m))
     for r in range(m):
         for c in range(m):
