@@ -1,44 +1,202 @@
 """µs per control period (5 RKMK4 substeps at 1 kHz, commands held) for both robots, kernel and reference.
 
-    .venv/bin/python -m auvms_sim.plant.timing
+    .venv/bin/python -m auvms_sim.plant.timing [--before REV] [--repeats N] [--periods N] [--no-reference]
 
-Prints absolute figures and, since the machine is shared, the ratios within this one run (the figures that
-carry over between machines). For scale, the planar robot's hand-derived kernel (auvms_sim.model.fastdyn, through
-auvms_sim.plant.plant.Plant with its sensors) is timed in the same run.
+Times, in one run and interleaved (the machine is shared: the ratios within a run are the figures that carry
+over), the best of ``--repeats`` rounds of:
+
+* the general compiled kernel, ``KernelPlant.advance(f, j, 5)``, on the planar robot (auvms.yaml +
+  auvms_planar.urdf) and on the BlueROV2 + arm;
+* the planar robot's hand-derived kernel (auvms_sim.model.fastdyn) through ``Plant.advance(f, j, 5)``: one
+  Python call per control period as well, sensors included; and its compiled steps alone,
+  ``fastdyn.plant_steps(..., 5, ...)`` on the Plant's arrays (no command checks, no noise drawn, no state objects);
+* with ``--before REV``: the kernel of that git revision (``auvms_sim/model/kernel.py`` as it was, imported from
+  a copy in the temporary directory, with its numba cache there), on both robots;
+* unless ``--no-reference``: the reference (Pinocchio + NumPy, ``dynamics.rk4_step``), 5 periods once;
+* and one M(q) + n(q, v) called from Python on the planar robot: ``mass_matrix`` + ``bias_terms`` of each kernel,
+  ``fastdyn.mass_and_bias`` (µs per call pair, 2000 calls a round).
 """
 from __future__ import annotations
 
+import argparse
+import importlib.util
 import os
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
 
 from auvms_sim.common.params import config_dir, plant_params
 from auvms_sim.model import dynamics as D
 from auvms_sim.model import kernel as Kn
 from auvms_sim.model.description import description_from_planar_params, load_description
 
+REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-def main(substeps: int = 5) -> dict:
+
+def kernel_at(rev: str):
+    """The module auvms_sim/model/kernel.py of git revision ``rev``, imported from a copy in the temp dir.
+
+    The copy's namedtuple class is renamed (``KernelBefore``): with two classes both named ``Kernel`` in one
+    process, numba's dispatch of whichever module comes second takes ~0.3 ms per call (it looks the argument type
+    up by name), which would inflate that kernel's times 4x."""
+    sha = subprocess.run(['git', '-C', REPO, 'rev-parse', '--short=12', rev], check=True, capture_output=True,
+                         text=True).stdout.strip()
+    src = subprocess.run(['git', '-C', REPO, 'show', f'{sha}:auvms_sim/model/kernel.py'], check=True,
+                         capture_output=True, text=True).stdout
+    src = src.replace("namedtuple('Kernel',", "namedtuple('KernelBefore',")
+    folder = os.path.join(tempfile.gettempdir(), f'auvms_kernel_{sha}')
+    os.makedirs(folder, exist_ok=True)
+    path = os.path.join(folder, f'kernel_{sha}.py')
+    if not os.path.exists(path) or open(path).read() != src:
+        with open(path, 'w') as f:
+            f.write(src)
+    name = f'auvms_kernel_{sha}'
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    spec.loader.exec_module(module)
+    return module, sha
+
+
+def robots():
     pp = plant_params()
     cfg = config_dir()
-    robots = [('planar (auvms.yaml)', description_from_planar_params(
-                  pp.model, os.path.join(cfg, 'auvms_planar.urdf'), pp.thrusters, pp.motors)),
-              ('bluerov2_heavy_arm', load_description(os.path.join(cfg, 'bluerov2_heavy_arm.yaml')))]
-    out = {}
-    for name, desc in robots:
-        m = D.RobotModel(desc)
-        fast = Kn.time_control_period(m, 'fast', substeps)
-        ref = Kn.time_control_period(m, 'reference', substeps, periods=5, repeats=1)
-        out[name] = (fast, ref)
-        print(f'{name:22s} nv={m.nv:2d}: kernel {fast:8.1f} us, reference {ref:9.0f} us per control period '
-              f'({substeps} x RK4 at 1 kHz); reference/kernel = {ref / fast:.0f}')
-    from auvms_sim.plant.plant import bench_plant
-    planar_fastdyn = substeps * bench_plant(pp, n_steps=1000, repeats=3)
-    print(f'{"planar fastdyn (Plant)":22s}      : {planar_fastdyn:8.1f} us per control period (hand-derived kernel, '
-          f'sensors, one Python call per 1 ms step); general kernel / fastdyn = {out[robots[0][0]][0] / planar_fastdyn:.1f}')
-    b, p = out[robots[1][0]][0], out[robots[0][0]][0]
-    print(f'bluerov2 / planar (kernel) = {b / p:.2f}; a control period is 5000 us: the BlueROV2 kernel runs '
-          f'{5000 / b:.0f}x faster than real time')
-    return out
+    return pp, [('planar', D.RobotModel(description_from_planar_params(
+                    pp.model, os.path.join(cfg, 'auvms_planar.urdf'), pp.thrusters, pp.motors))),
+                ('bluerov2', D.RobotModel(load_description(os.path.join(cfg, 'bluerov2_heavy_arm.yaml'))))]
+
+
+def _case(plant, reset, nth, nj, substeps, periods):
+    """A callable that runs ``periods`` control periods of ``plant.advance`` (varying commands) from reset."""
+    rng = np.random.default_rng(0)
+    cmds = [(rng.uniform(-5, 5, nth), rng.uniform(-1, 1, nj)) for _ in range(periods)]
+    plant.advance(*cmds[0], substeps)   # compile / load the numba cache
+
+    def run():
+        reset()
+        for f, j in cmds:
+            plant.advance(f, j, substeps)
+    return run
+
+
+CALLS = 2000
+
+
+def _mass_bias(mod, m, pp=None):
+    """CALLS of M(q) and n(q, v) from Python: mass_matrix + bias_terms of kernel module ``mod`` (fastdyn's
+    mass_and_bias if None) on the planar robot."""
+    q, v = np.array([0.1, 0.2, 0.3, 0.4, -0.5]), np.array([0.1, -0.1, 0.05, 0.2, -0.1])
+    M, n = np.empty((5, 5)), np.empty(5)
+    if mod is None:
+        from auvms_sim.model import fastdyn
+        from auvms_sim.model.planar import AUVMSModel
+        P = fastdyn.pack(AUVMSModel(pp.model))
+
+        def one():
+            fastdyn.mass_and_bias(q, v, P, M, n)
+    else:
+        K, added = mod.pack(m), bool(m.use_added_mass)
+        mask = mod.T_ALL & ~(mod.T_INPUT | mod.T_DIST) & (mod.T_ALL if added else ~mod.T_ADDED)
+        z4, z2 = np.zeros(4), np.zeros(2)
+
+        def one():
+            mod.mass_matrix(q, K, added, M)
+            mod.bias_terms(q, v, K, mask, z4, z2, n)
+    one()
+
+    def run():
+        for _ in range(CALLS):
+            one()
+    return run
+
+
+def _fastdyn_steps(pp, substeps, periods):
+    """fastdyn.plant_steps alone on the arrays of a Plant (its numba kernel, as Plant._steps_fast calls it)."""
+    from auvms_sim.model import fastdyn
+    from auvms_sim.plant.plant import Plant
+    pl = Plant(pp)
+    rng = np.random.default_rng(0)
+    cmds = [(rng.uniform(-5, 5, 4), rng.uniform(-1, 1, 2)) for _ in range(periods)]
+    y0 = np.concatenate([pl.state.q, pl.state.qd])
+    y, thr, mot, zf = y0.copy(), np.zeros(4), np.zeros(2), pl.sensors.filtered.copy()
+    noise, z, work = np.zeros((substeps, 10)), np.empty(10), np.zeros(1)
+
+    def run():
+        y[:], thr[:], mot[:] = y0, 0.0, 0.0
+        for f, j in cmds:
+            fastdyn.plant_steps(y, thr, mot, f, j, pl.thrusters.limit, pl.motors.limit, pl._thr_decay,
+                                pl._mot_decay, pl.dt, substeps, pl._P, pl.B, zf, pl.sensors.lag, pl.sensors.std,
+                                noise, work, z)
+    run()
+    return run
+
+
+def main(substeps: int = 5, before: str | None = None, repeats: int = 7, periods: int = 200,
+         reference: bool = True) -> dict:
+    """{case: µs per control period}; prints a table with the ratios."""
+    from auvms_sim.plant.plant import Plant
+    pp, models = robots()
+    kernels = [('kernel', Kn)]
+    if before:
+        old, sha = kernel_at(before)
+        kernels.append((f'kernel@{sha[:7]}', old))
+    cases = {}
+    for tag, mod in kernels:
+        for name, m in models:
+            kp = mod.KernelPlant(m, 0.001)
+            q0, nth, nj = m.neutral(), m.B.shape[1], len(m.joint_v)
+            cases[f'{tag} {name}'] = _case(kp, lambda kp=kp, q0=q0, nv=m.nv: kp.reset(q0, np.zeros(nv)), nth, nj,
+                                           substeps, periods)
+    fd = Plant(pp)
+    cases['fastdyn planar (Plant)'] = _case(fd, fd.reset, 4, 2, substeps, periods)
+    cases['fastdyn planar (steps)'] = _fastdyn_steps(pp, substeps, periods)
+    calls = {}
+    for tag, mod in kernels:
+        calls[f'{tag} M + n planar'] = _mass_bias(mod, models[0][1])
+    calls['fastdyn M + n planar'] = _mass_bias(None, models[0][1], pp)
+    best = {k: float('inf') for k in list(cases) + list(calls)}
+    for _ in range(repeats):
+        for k, run in cases.items():
+            t0 = time.perf_counter()
+            run()
+            best[k] = min(best[k], (time.perf_counter() - t0) / periods * 1e6)
+        for k, run in calls.items():
+            t0 = time.perf_counter()
+            run()
+            best[k] = min(best[k], (time.perf_counter() - t0) / CALLS * 1e6)
+    if reference:
+        for name, m in models:
+            best[f'reference {name}'] = Kn.time_control_period(m, 'reference', substeps, periods=5, repeats=1)
+    fast, steps = best['fastdyn planar (Plant)'], best['fastdyn planar (steps)']
+    print(f'µs per control period ({substeps} x RKMK4 at 1 kHz, commands held), best of {repeats} x {periods} '
+          f'periods:')
+    for k in list(cases) + [k for k in best if k.startswith('reference')]:
+        t, extra = best[k], ''
+        robot = k.split()[1]
+        if k.startswith('kernel') and robot == 'planar':
+            extra = f'   {t / fast:.2f} x fastdyn Plant, {t / steps:.2f} x fastdyn steps'
+        if k.startswith('kernel@'):
+            extra += f'   {t / best[f"kernel {robot}"]:.1f} x kernel'
+        if k.startswith('reference'):
+            extra = f'   {t / best[f"kernel {robot}"]:.0f} x kernel'
+        print(f'  {k:24s} {t:10.1f}{extra}')
+    print(f'µs per M(q) + n(q, v) called from Python (planar), best of {repeats} x {CALLS}:')
+    for k in calls:
+        print(f'  {k:28s} {best[k]:6.2f}   {best[k] / best["fastdyn M + n planar"]:.1f} x fastdyn')
+    b = best['kernel bluerov2']
+    print(f'a control period is {substeps * 1000} us: the BlueROV2 kernel runs {substeps * 1000 / b:.0f}x faster '
+          f'than real time')
+    return best
 
 
 if __name__ == '__main__':
-    main()
+    ap = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    ap.add_argument('--before', help='also time the kernel of this git revision')
+    ap.add_argument('--repeats', type=int, default=7)
+    ap.add_argument('--periods', type=int, default=200)
+    ap.add_argument('--no-reference', action='store_true')
+    a = ap.parse_args()
+    main(before=a.before, repeats=a.repeats, periods=a.periods, reference=not a.no_reference)
