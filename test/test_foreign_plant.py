@@ -211,9 +211,11 @@ def _start(spawn, tmp_path, duration, gap_at=-1.0, gap=0.0):
         name='controller')
     assert wait_for(lambda: 'first command' in plant.output()[0] or not plant.running() or not ctrl.running(),
                     60), 'the controller never commanded the plant'
+    # A long horizon: a trajectory node stalled for a moment (a 1.6 s stall of its stream was seen once on this
+    # 2-core machine) must not leave the controller without a desired path; its timing is not what is tested here.
     traj = spawn(node_argv('trajectory', str(CONFIG), NS, {
         'use_sim_time': False, 'trajectory.start_from_state': False, 'trajectory.start': _end_effector(Q0),
-        'trajectory.radius': 0.5, 'trajectory.period': 20.0}), name='trajectory')
+        'trajectory.radius': 0.5, 'trajectory.period': 20.0, 'trajectory.horizon': 10.0}), name='trajectory')
     return plant, ctrl, traj, out
 
 

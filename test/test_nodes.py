@@ -229,14 +229,17 @@ def _closed_loops(spawn, tmp_path, tags, duration, seed, changes=None):
     during the run (_set_when)."""
     until = int(round(duration * 1e9))
     common = {'simulation.seed': seed}
-    deep = {'qos_depth': 500}  # the listener may fall behind the loop for a moment: it must not lose a state
+    # The listener may fall behind the loop for a moment: it must not lose a state (a listener stalled for 250
+    # states was seen once): the simulator waits for its readers' acknowledgements as in a recorded run.
+    deep = {'qos_depth': 500}
+    backpressure = {'ack_period': 400}
     runs = {}
     for tag in tags:
         ns = f'{NS}_{tag}'
         clock = {'/clock': f'{ns}/clock'}
         listener, out = _listener(spawn, tmp_path, f'listener-{tag}', until, ns=ns)
-        sim = _node(spawn, 'simulator', overrides={**common, **deep, 'duration': duration, 'mode': 'lockstep',
-                                                    'lockstep_timeout': 0.2}, remaps=clock,
+        sim = _node(spawn, 'simulator', overrides={**common, **deep, **backpressure, 'duration': duration,
+                                                    'mode': 'lockstep', 'lockstep_timeout': 0.2}, remaps=clock,
                     proc_name=f'simulator-{tag}', ns=ns)
         runs[tag] = (ns, clock, listener, out, sim)
     for tag, (ns, clock, listener, out, sim) in runs.items():
