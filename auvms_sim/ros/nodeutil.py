@@ -242,17 +242,6 @@ def sim_time_args(argv):
     return [argv[0], '--ros-args', '-p', 'use_sim_time:=true', '--', *argv[1:]]
 
 
-HAND_OVER_FINISHED = 10.0  # s: a node that ended its run waits this long at most for its readers' acknowledgements
-HAND_OVER_STOPPED = 2.0    # s: the same after SIGINT/SIGTERM (the launcher escalates after 5 s)
-
-
-def hand_over(nodes, timeout: float) -> bool:
-    """Wait until every reliable publisher of ``nodes`` has each sample it published acknowledged by its matched
-    readers, for ``timeout`` s at most (False then). A process that exits takes its writers' histories along: the
-    last messages must reach a reader that lags (a recorder starved of CPU) before, or they are lost."""
-    return wait_acked([pub for node in nodes for pub in list(node.publishers)], timeout)
-
-
 def wait_acked(publishers, timeout: float) -> bool:
     """Wait until each reliable publisher's samples are acknowledged by all its matched readers, ``timeout`` s
     at most for all of them together; False on the deadline."""
@@ -272,15 +261,14 @@ def wait_acked(publishers, timeout: float) -> bool:
 
 def linger(executor, nodes, stop) -> None:
     """Before a node process exits: spin ``linger`` s (default 0.3) if the run ended by itself (the last
-    callbacks), then hand the last messages over (``hand_over``): up to HAND_OVER_FINISHED s after the end of a
-    run, HAND_OVER_STOPPED s after a stop request."""
+    callbacks and the last messages' delivery)."""
     import rclpy
     if not stop and any(getattr(n, 'finished', False) for n in nodes):
         end = time.monotonic() + max(getattr(n, 'linger', 0.3) for n in nodes)
         while rclpy.ok() and time.monotonic() < end and not stop:
             executor.spin_once(timeout_sec=0.05)
-    if rclpy.ok():
-        hand_over(nodes, HAND_OVER_STOPPED if stop else HAND_OVER_FINISHED)
+    # (No wait for acknowledgements here: wait_for_all_acked was seen to block far past its timeout when a reader had been
+    # SIGKILLed, and a simulator that never exits is worse than a lost last sample.)
 
 
 def run_node(make_node: Callable[[], object], argv=None, usage: str = '', prog: str = 'node',
