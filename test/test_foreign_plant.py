@@ -198,7 +198,7 @@ def _end_effector(q):
     return [x + math.cos(psi) * ex - math.sin(psi) * ey, y + math.sin(psi) * ex + math.cos(psi) * ey]
 
 
-def _start(spawn, tmp_path, duration, gap_at=-1.0, gap=0.0):
+def _start(spawn, tmp_path, duration, gap_at=-1.0, gap=0.0, controller=None):
     """The plant, then the controller (sync latest, the plant's names and conventions), then, once the controller
     commands the plant (zeros until a trajectory comes), the trajectory node (wall time, a 0.5 m circle of 20 s
     from the plant's end effector): the circle starts on a closed loop."""
@@ -207,8 +207,8 @@ def _start(spawn, tmp_path, duration, gap_at=-1.0, gap=0.0):
     assert wait_for(lambda: 'plant up' in plant.output()[0] or not plant.running(), 30), 'the plant did not start'
     ctrl = spawn(node_argv('controller', str(CONFIG), NS, {
         'sync': 'latest', 'thruster_command_type': 'float64_multi_array', 'joint_command_type': 'joint_state',
-        'joint_names': JOINTS, 'thruster_names': THRUSTERS, 'base_frame': BASE, 'diagnostics_period': 0.25}),
-        name='controller')
+        'joint_names': JOINTS, 'thruster_names': THRUSTERS, 'base_frame': BASE, 'diagnostics_period': 0.25,
+        **(controller or {})}), name='controller')
     assert wait_for(lambda: 'first command' in plant.output()[0] or not plant.running() or not ctrl.running(),
                     60), 'the controller never commanded the plant'
     # A long horizon: a trajectory node stalled for a moment (a 1.6 s stall of its stream was seen once on this
@@ -253,7 +253,9 @@ def test_controller_holds_a_foreign_plant_on_the_circle(spawn, tmp_path):
     probe = Probe()
     try:
         torques, thrusts, trajectories, diag = _records(probe)
-        plant, ctrl, traj, out = _start(spawn, tmp_path, duration)
+        # max_state_age 0.5 s: this test is about tracking; a stall of the test's own plant process (0.28 s was
+        # seen on an idle machine) must not zero the commands (the odom-stop test checks that behaviour)
+        plant, ctrl, traj, out = _start(spawn, tmp_path, duration, controller={'max_state_age': 0.5})
         _spin_while(probe, plant, duration + 60)
         d = diagnostics(list(diag), 'controller')  # (while the plant ran: after it, the state goes stale)
         data = _finish(plant, ctrl, traj, out, 10)
