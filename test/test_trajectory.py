@@ -270,6 +270,10 @@ def test_from_points_refuses_bad_points():
         from_points(t, z[:2], z, z)
     with pytest.raises(ValueError, match='no points'):
         from_points([], np.zeros((0, 2)), np.zeros((0, 2)), np.zeros((0, 2)))
+    huge = z.copy()
+    huge[1] = 1e300  # finite, but its quintic overflows: refused without a RuntimeWarning
+    with np.errstate(all='raise'), pytest.raises(ValueError, match='too large'):
+        from_points(t, huge, z, z)
 
 
 # --- the serialized message (the controller's raw subscription) ----------------------------------------------

@@ -386,8 +386,13 @@ class PointSampler:
         self._knots = t.tolist()
         if t.shape[0] > 1:
             self._T = np.diff(t)
-            self._coeffs = np.array(_quintic_coeffs(self.pos[:-1], self.vel[:-1], self.acc[:-1],
-                                                    self.pos[1:], self.vel[1:], self.acc[1:], self._T[:, None]))
+            # Finite points can still be too large for their quintics (damaged bytes: 1e300 m): refused here,
+            # before any arithmetic warns or a sample comes out infinite.
+            with np.errstate(over='ignore', invalid='ignore'):
+                self._coeffs = np.array(_quintic_coeffs(self.pos[:-1], self.vel[:-1], self.acc[:-1],
+                                                        self.pos[1:], self.vel[1:], self.acc[1:], self._T[:, None]))
+            if not np.all(np.isfinite(self._coeffs)):
+                raise ValueError('points too large: the quintic between them overflows')
 
     def covers(self, t) -> bool:
         return self.t_start <= t <= self.t_end
