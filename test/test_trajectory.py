@@ -271,7 +271,7 @@ def test_from_points_refuses_bad_points():
     with pytest.raises(ValueError, match='no points'):
         from_points([], np.zeros((0, 2)), np.zeros((0, 2)), np.zeros((0, 2)))
     huge = z.copy()
-    huge[1] = 1e300  # finite, but its quintic overflows: refused without a RuntimeWarning
+    huge[1] = 1e308  # finite, but its quintic overflows: refused without a RuntimeWarning
     with np.errstate(all='raise'), pytest.raises(ValueError, match='too large'):
         from_points(t, huge, z, z)
 

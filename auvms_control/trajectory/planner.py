@@ -386,7 +386,7 @@ class PointSampler:
         self._knots = t.tolist()
         if t.shape[0] > 1:
             self._T = np.diff(t)
-            # Finite points can still be too large for their quintics (damaged bytes: 1e300 m): refused here,
+            # Finite points can still be too large for their quintics (damaged bytes: 1e308 m): refused here,
             # before any arithmetic warns or a sample comes out infinite.
             with np.errstate(over='ignore', invalid='ignore'):
                 self._coeffs = np.array(_quintic_coeffs(self.pos[:-1], self.vel[:-1], self.acc[:-1],
