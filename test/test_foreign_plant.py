@@ -184,7 +184,7 @@ try:
         rclpy.spin_once(node, timeout_sec=0.05)
 except KeyboardInterrupt:
     pass
-print('stopping', flush=True)  # (from here on no state: the controller will say so)
+print('stopping', time.time_ns(), flush=True)  # (from here on no state: the controller will say so)
 with open(out, 'w') as fh:
     json.dump({'record': record, 'first_cmd': first_cmd}, fh)
 print('done', flush=True)
@@ -239,6 +239,15 @@ def _records(probe):
             probe.record(Float64MultiArray, 'cmd/thrusters', depth=5000),
             probe.record(MultiDOFJointTrajectory, 'trajectory', depth=100, latched=True),
             probe.record(DiagnosticArray, '/diagnostics'))
+
+
+def _log_ns(line: str) -> int:
+    """The wall stamp (ns) of an rclpy console line "[LEVEL] [sec.nsec] [node]: ..."; 0 for other lines."""
+    try:
+        sec, nsec = line.split('] [', 1)[1].split(']', 1)[0].split('.')
+        return int(sec) * SEC + int(nsec.ljust(9, '0')[:9])
+    except (IndexError, ValueError):
+        return 0
 
 
 def _spin_while(probe, plant, timeout):
@@ -350,7 +359,10 @@ def test_controller_zeroes_commands_when_odom_stops(spawn, tmp_path):
     # said and counted like the gap, so the accounting below must agree with them)
     live = sum(1 for _, m in resumed if any(m.effort))
     assert len(resumed) > 150 and live >= 0.9 * len(resumed), (live, len(resumed))
-    err = err_before_end
+    # The plant's own end stops odom too: an episode the controller starts after it is not the gap's (on a loaded
+    # machine it can be in the log before the controller's output is read).
+    stopped_ns = int(text.split('stopping', 1)[1].split()[0])
+    err = ''.join(line for line in err_before_end.splitlines(keepends=True) if _log_ns(line) < stopped_ns)
     episodes = err.count('state not fresh (')
     assert err.count('state not fresh (odom') >= 1 and err.count('state fresh again') == episodes, err[-3000:]
     assert any(x['level'] == 1 and x['message'].startswith('state not fresh') for x in d)
