@@ -25,6 +25,7 @@ import pytest
 
 from auvms_control.tools.rosenv import (DDS_PROFILE_VAR, DISCOVERY_RANGE_VAR, DOMAIN_ID_VAR, TIME_SCALE_VAR, NodeProcess,
                                   measure_time_scale, ros_environment)
+from auvms_sim.common.params import config_dir
 
 DOMAIN_POOL = range(1, 102)  # 0 is everybody's default domain: never used by tests
 _domain_lock = None  # open lock file, held for the whole run (released by the OS when we exit)
@@ -88,8 +89,18 @@ def pytest_sessionfinish(session, exitstatus):
         print('\nERROR: no test ran: none collected, or all deselected by -k/-m (pytest exits 5)')
 
 
+def _load_compiled_kernels():
+    """Compile (or load from numba's cache) every compiled kernel once, here, before the first test that starts
+    nodes: in a fresh clone the node processes of that test would otherwise each compile the same kernels at once
+    (30-45 s each on 2 cores, inside their start-up deadlines). A few periods of both robots' closed loops."""
+    from auvms_control.tools import evaluate, general_loop
+    evaluate.run_closed_loop(duration=0.02)
+    general_loop.run_closed_loop(os.path.join(config_dir(), 'scenarios', 'bluerov2_circle.yaml'), duration=0.02)
+
+
 @pytest.fixture(scope='session')
 def ros_domain_id(pytestconfig):
+    _load_compiled_kernels()
     return pytestconfig.stash[_DOMAIN_KEY]
 
 

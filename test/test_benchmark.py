@@ -10,7 +10,6 @@ from auvms_control.tools import benchmark as bm
 from auvms_control.tools import cli
 from auvms_control.law.controller import ControllerParams, TaskSpaceController
 from auvms_control.trajectory.planner import Trajectory, trajectory_params
-from auvms_sim.model import fastdyn
 from auvms_sim.common.params import from_dict, load_yaml, plant_params
 from auvms_sim.plant.plant import Plant
 
@@ -70,13 +69,15 @@ def test_payload_changes_the_plant_at_20_s():
     mp = draws['payload_kg']
     assert 1.0 <= mp <= 2.0
     plant = Plant(plant_params(data))
-    m2, i2 = plant._P[fastdyn.P_M2], plant._P[fastdyn.P_I2]
+    link2 = plant.robot.pin.getJointId('joint2')   # the kernel's model of link 2's body
+    m2, c2 = plant.robot.pin.inertias[link2].mass, plant.robot.pin.inertias[link2].lever[0]
     kw['events'](plant, 19.995)
-    assert plant._P[fastdyn.P_M2] == m2
+    assert plant.robot.pin.inertias[link2].mass == m2 and plant.model.payload == 0.0
     kw['events'](plant, 20.0)
-    L2 = plant._P[fastdyn.P_L2]
-    assert plant._P[fastdyn.P_M2] == pytest.approx(m2 + 2 * mp)                 # first moment about joint 2
-    assert plant._P[fastdyn.P_I2] == pytest.approx(i2 + 0.5 * mp * L2 ** 2)     # second moment about joint 2
+    L2 = plant.params.model.arm.link_lengths[1]
+    body = plant.robot.pin.inertias[link2]
+    assert body.mass == pytest.approx(m2 + mp) and plant.model.payload == mp     # a point mass at the tip:
+    assert body.mass * body.lever[0] == pytest.approx(m2 * c2 + mp * L2)         # first moment about joint 2
     # The arm feels it: the same joint torque from rest turns joint 2 slower with the payload.
     free = Plant(plant_params(data))
     for p in (plant, free):
@@ -115,7 +116,9 @@ def test_waves_and_current_vary_and_default_plant_is_untouched():
     seen = []
     for t in (0.0, 3.0, 7.0, 60.0):
         kw['events'](plant, t)
-        seen.append((plant._P[fastdyn.P_D0:fastdyn.P_D0 + 3].copy(), plant.model.current.copy()))
+        seen.append((plant.model.disturbance[:3].copy(), plant.model.current.copy()))
+        assert np.array_equal(plant._kernel.K.wd[[0, 1, 5]], seen[-1][0])          # the kernel has them too
+        assert np.array_equal(plant._kernel.K.glob[:2], seen[-1][1])
     assert not np.allclose(seen[0][0], seen[1][0]) and not np.allclose(seen[1][0], seen[2][0])
     assert np.allclose(plant.model.disturbance[3:], d0[3:])                      # joints: the constant one
     c0 = np.array(data['model']['environment']['current'])

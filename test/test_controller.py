@@ -1,4 +1,5 @@
-"""The controller core (auvms_control.law.controller, estimator, allocation, task_model) without ROS."""
+"""The controller core (auvms_control.law.controller over the general law, estimator, allocation, task model) without
+ROS."""
 import math
 
 import numpy as np
@@ -9,8 +10,8 @@ from auvms_sim.common.params import ParamError, from_dict, load_yaml, plant_para
 from auvms_sim.plant.plant import Plant
 from auvms_control.law.allocation import ThrusterAllocation
 from auvms_control.law.controller import (ControllerParams, TaskSpaceController, controller_params, gain_matrix)
-from auvms_control.tools.evaluate import lumped_disturbance, run_closed_loop, tracking_metrics
-from auvms_control.law.task_model import ModelTerms, TaskModel
+from auvms_control.tools.evaluate import lumped_disturbance, run_closed_loop, tracking_metrics, truth_model
+from auvms_control.law.general.task import TaskModel
 from auvms_control.trajectory.planner import Trajectory, trajectory_params
 
 
@@ -64,12 +65,13 @@ def test_controller_built_in_code_is_checked_too():
 # --- model ------------------------------------------------------------------------------------------------------
 
 def test_fast_and_reference_task_models_agree():
-    model = TaskSpaceController(ControllerParams(), plant_params()).model
+    model = TaskSpaceController(ControllerParams(), plant_params()).law.model
     fast, ref = TaskModel(model, 'fast'), TaskModel(model, 'reference')
     rng = np.random.default_rng(3)
     for _ in range(50):
         q, qd = rng.normal(size=5), rng.normal(size=5) * 0.5
         a, b = fast.evaluate(q, qd), ref.evaluate(q, qd)
+        assert set(a) == set(b)
         for k in b:
             scale = max(1.0, np.abs(b[k]).max())
             tol = 1e-8 if k == 'Mdot' else 1e-12  # Mdot: two finite differences of different round-off
@@ -87,7 +89,7 @@ def test_fast_and_reference_task_models_agree():
     {'variant': 'paper_nullspace', 'gamma': [2.0, 0.5, 0.5, 3.0], 'estimate_limit': 4.0},
 ])
 def test_compiled_law_matches_the_reference_law(overrides):
-    """The fast backend (fastlaw.law + compiled task model) against the NumPy/Pinocchio reference, update by
+    """The fast backend (the compiled general law) against the NumPy/Pinocchio reference, update by
     update on the same measurements: a closed loop with a 0.5 m step in mu_d that saturates the thrusters."""
     pp = plant_params()
     data = load_yaml(None)
@@ -166,7 +168,7 @@ def test_world_x_force_at_heading_90_deg_is_a_negative_sway_command():
     ctrl = TaskSpaceController(params, pp)
     q = np.array([0.0, 0.0, math.pi / 2, 0.6, -1.2])
     ctrl.reset(q, 0)
-    mu = ctrl.terms.kinematics(q, np.zeros(5))[0]
+    mu = ctrl.task.kinematics(q, np.zeros(5))[0]
     out = ctrl.update(0.0, q, np.zeros(5), mu + [0.01, 0.0], np.zeros(2), np.zeros(2))
     assert out.tau_ct[0] > 0 and abs(out.tau_ct[1]) < 1e-9 * out.tau_ct[0]
     X, Y, _ = out.body_wrench
@@ -175,7 +177,7 @@ def test_world_x_force_at_heading_90_deg_is_a_negative_sway_command():
     assert f[2] + f[3] < 0 and abs(f[0] + f[1]) < 1e-9 * abs(Y)   # sway thrusters (angle pi/2) push -y body
     # Back through the plant's own convention: the world-frame generalized force is J^T tau_ct.
     tau = Plant(pp).model.generalized_input(q, thruster_matrix(pp.thrusters) @ f, out.joint_torques)
-    _, J, _ = ctrl.terms.kinematics(q, np.zeros(5))
+    J = ctrl.task.kinematics(q, np.zeros(5))[1]
     assert np.allclose(tau, J.T @ out.tau_ct, atol=1e-9)
 
 
@@ -210,7 +212,7 @@ def test_bad_input_holds_the_last_safe_output_and_is_counted():
     z2 = np.zeros(2)
     out = ctrl.update(0.0, [np.nan, 0, 0, 0, 0], np.zeros(5), z2, z2, z2)
     assert out.held and not out.thrusters.any() and not out.joint_torques.any()  # zeros before any output
-    mu = ctrl.terms.kinematics(q, np.zeros(5))[0]
+    mu = ctrl.task.kinematics(q, np.zeros(5))[0]
     good = ctrl.update(0.005, q, np.zeros(5), mu + [0.01, 0.02], z2, z2)
     assert not good.held and np.abs(good.thrusters).sum() > 0
     for bad in ((0.01, q, np.zeros(5), [np.inf, 0.0], z2, z2),
@@ -228,7 +230,7 @@ def test_initial_estimate_is_random_and_seeded():
     pp = plant_params()
     ctrl = TaskSpaceController(ControllerParams(initial_estimate=5.0), pp)
     q = np.array(pp.initial.q)
-    mu = ctrl.terms.kinematics(q, np.zeros(5))[0]
+    mu = ctrl.task.kinematics(q, np.zeros(5))[0]
     z2 = np.zeros(2)
 
     def first(seed):
@@ -249,7 +251,7 @@ def test_estimator_converges_to_a_known_constant_task_force():
     pp, cp, tp = plant_params(data), controller_params(data), trajectory_params(data)
     plant = Plant(pp)
     ctrl = TaskSpaceController(cp, pp)
-    truth = ModelTerms(plant.model, pp.simulation.backend)
+    truth = truth_model(pp)
     meas = plant.reset()
     ctrl.reset(meas.q, 3)
     traj = Trajectory(tp, plant.model.end_effector(meas.q))  # moving: M_mu changes along the circle

@@ -7,12 +7,15 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from auvms_control.law.controller import TaskSpaceController, controller_params
+from auvms_control.law.controller import controller_params
 from auvms_control.law.general import task as T
 from auvms_control.law.general.allocation import WrenchAllocation
 from auvms_control.law.general.estimator import Estimator
 from auvms_control.law.general.law import planar_law
-from auvms_control.tools.general_loop import run_closed_loop
+from auvms_control.law.general.law import GeneralLaw, law_params
+from auvms_control.tools.general_loop import load_scenario, run_closed_loop
+from auvms_sim.plant.plant import Plant
+from auvms_sim.plant.robot_plant import RobotPlant, initial_state, truth_description
 from auvms_sim.model.planar import AUVMSModel
 from auvms_sim.common.params import config_dir, plant_params
 from auvms_sim.model import dynamics as D
@@ -28,7 +31,7 @@ def _rel(a, b):
     return float(np.abs(np.asarray(a) - np.asarray(b)).max() / max(1.0, np.abs(np.asarray(b)).max()))
 
 
-# --- the planar robot: the general law is the planar law --------------------------------------------------------
+# --- the planar robot's model; the compiled law against its reference --------------------------------------------
 
 def test_controller_model_is_the_planar_scaled_model():
     pp = plant_params()
@@ -43,37 +46,125 @@ def test_controller_model_is_the_planar_scaled_model():
         assert _rel(n, ref.bias(q, v)) < 1e-12                         # 1e-15
 
 
-@pytest.mark.parametrize('variant', ['paper_nullspace', 'paper', 'paper_no_estimator', 'pid'])
-@pytest.mark.parametrize('backend', ['reference', 'fast'])
-def test_general_law_reproduces_the_planar_controller(variant, backend):
-    pp = plant_params()
-    cp = controller_params()
-    cp.variant = variant
-    planar = TaskSpaceController(cp, pp, backend='reference')
-    general = planar_law(cp, pp, URDF, backend)
-    q0 = np.array(pp.initial.q, float)
-    planar.reset(q0, 3)
-    general.reset(q0, 3)
-    rng = np.random.default_rng(20150707)
-    worst, saturated = 0.0, 0
-    for k in range(40):
-        spread = 0.02 if k < 20 else 0.3          # near the reference (unsaturated), then far (saturated)
-        q = q0 + rng.normal(0.0, spread, 5)
-        qd = rng.normal(0.0, spread, 5)
-        mu_d = planar.task.evaluate(q0, np.zeros(5))['mu'] + rng.normal(0.0, spread, 2)
-        a, b = rng.normal(0.0, 0.05, 2), rng.normal(0.0, 0.05, 2)
+FIELDS = ('thrusters', 'joint_torques', 'body_wrench', 'applied_wrench', 'tau', 'tau_applied', 'tau_ct',
+          'tau_ct_applied', 'tau_dis_hat', 'error', 'mu')
+
+
+def _closed_loop_pair(robot, variant, nullspace, steps):
+    """The compiled law and the NumPy/Pinocchio reference on the same measurements of a closed loop (the plant
+    driven by the reference's output): a slow sinusoid of mu_d, then a step that saturates the actuators.
+    Yields (k, compiled output, reference output) and at the end the two laws."""
+    if robot == 'planar':
+        pp, cp = plant_params(), controller_params()
+        cp.variant, cp.nullspace = variant, nullspace
+        laws = [planar_law(cp, pp, URDF, b) for b in ('fast', 'reference')]
+        plant = Plant(pp)
+        meas = plant.reset(seed=3)
+        q, v = meas.q, meas.qd
+        sub = round(1.0 / (cp.rate * plant.dt))
+        step = np.array([0.6, -0.4])
+
+        def advance(out):
+            m, _ = plant.advance(out.thrusters, out.joint_torques, sub)
+            return m.q, m.qd
+    else:
+        scn = load_scenario(SCENARIO)
+        lp = law_params({**scn['controller'], 'variant': variant, 'nullspace': nullspace})
+        desc = truth_description(scn)
+        plant = RobotPlant(desc, float(scn['simulation'].get('dt', 0.001)), 3)
+        q0, v0 = initial_state(plant.model, scn['initial'])
+        q, v = plant.reset(q0, v0)
+        laws = [GeneralLaw(lp, desc, b, q0=q0, seed=3) for b in ('fast', 'reference')]
+        sub = round(1.0 / (lp.rate * 0.001))
+        step = np.array([1.5, -1.0, 0.8])
+
+        def advance(out):
+            return plant.advance(out.thrusters, out.joint_torques, sub)
+    for law in laws:
+        law.reset(q, 3)
+    mu0 = laws[1].task.end_effector(q)
+    w = 2 * np.pi / 4.0
+    for k in range(steps):
         t = 0.005 * k
-        o1 = planar.update(t, q, qd, mu_d, a, b)
-        o2 = general.update(t, q, qd, mu_d, a, b)
-        assert not o1.held and not o2.held
-        assert o1.saturated == o2.saturated
-        saturated += o1.saturated
-        for x, y in ((o2.thrusters, o1.thrusters), (o2.joint_torques, o1.joint_torques), (o2.tau_ct, o1.tau_ct),
-                     (o2.tau_ct_applied, o1.tau_ct_applied), (o2.tau_dis_hat, o1.tau_dis_hat),
-                     (o2.error, o1.error), (o2.applied_wrench[[0, 1, 5]], o1.applied_wrench)):
-            worst = max(worst, _rel(x, y))
-    assert 0 < saturated < 40                     # both regimes were exercised
-    assert worst < 1e-9, worst                    # 3e-13 (paper_nullspace), 3e-12 (paper, fast)
+        a = np.zeros_like(mu0)
+        a[0] = 0.05
+        mu_d, mud_d, mudd_d = mu0 + a * np.sin(w * t), a * w * np.cos(w * t), -a * w * w * np.sin(w * t)
+        if k >= steps // 2:
+            mu_d = mu_d + step
+        o1, o2 = (law.update(t, q, v, mu_d, mud_d, mudd_d) for law in laws)
+        yield k, o1, o2
+        q, v = advance(o2)
+    yield laws
+
+
+@pytest.mark.parametrize('nullspace', [False, True])
+@pytest.mark.parametrize('variant', ['pid', 'paper_no_estimator', 'paper', 'paper_nullspace'])
+@pytest.mark.parametrize('robot', ['planar', 'bluerov2'])
+def test_compiled_law_equals_the_reference_in_closed_loop(robot, variant, nullspace):
+    """compiled.update against GeneralLaw._compute on Pinocchio, output by output, over 1 s of closed loop: the
+    estimator running (paper variants), the null space on (paper_nullspace, or ``nullspace: true``), and the
+    actuators saturated after the step (the pinned re-solve, the anti-windup of both integrals)."""
+    worst, saturated, n = 0.0, 0, 0
+    for item in _closed_loop_pair(robot, variant, nullspace, 200):
+        if not isinstance(item, tuple):
+            fast, ref = item
+            break
+        k, o1, o2 = item
+        assert (o1.saturated, o1.held) == (o2.saturated, o2.held), k
+        for name in FIELDS:
+            worst = max(worst, _rel(getattr(o1, name), getattr(o2, name)))
+        saturated += o2.saturated
+        n += 1
+    assert n == 200 and saturated >= 40, saturated               # the step saturates: 50-140 of the 200
+    assert fast.stats == ref.stats and fast.stats['held'] == 0
+    assert np.abs(fast.integral - ref.integral).max() < 1e-9
+    assert np.abs(fast.ns_integral - ref.ns_integral).max() < 1e-9
+    # dM_mu/dt is a central difference of M_mu over 2h (~1e-12 relative rounding of each side, / 2h) and reaches
+    # the estimate through eta; the rest agrees to rounding
+    assert worst < 1e-9, worst                                    # 6e-11 at most
+
+
+def test_compiled_law_holds_on_bad_input_and_overflow():
+    """The compiled path's refusals: a wrong shape, a non-finite value, a desired point that overflows the law
+    (1e308 m: inf on the way), each held and counted, the state unchanged (the next good update equals the
+    reference's)."""
+    pp, cp = plant_params(), controller_params()
+    fast, ref = (planar_law(cp, pp, URDF, b) for b in ('fast', 'reference'))
+    q0 = np.array(pp.initial.q, float)
+    for law in (fast, ref):
+        law.reset(q0, 1)
+    mu = ref.task.end_effector(q0) + 0.01
+    z = np.zeros(2)
+    good = [law.update(0.0, q0, np.zeros(5), mu, z, z) for law in (fast, ref)]
+    for law in (fast, ref):
+        assert law.update(0.005, q0[:4], np.zeros(5), mu, z, z).held
+        assert law.update(0.005, q0, np.full(5, np.nan), mu, z, z).held
+        out = law.update(0.005, q0, np.zeros(5), np.array([1e308, 0.0]), z, z)
+        assert out.held and np.array_equal(out.thrusters, good[0 if law is fast else 1].thrusters)
+    assert fast.stats == ref.stats
+    assert fast.stats['bad_shape'] == 1 and fast.stats['nonfinite_input'] == 1 and fast.stats['held'] == 3
+    assert fast.stats['numerical_failure'] == 1 and 'non-finite' in fast.last_reason
+    a, b = (law.update(0.01, q0, np.zeros(5), mu, z, z) for law in (fast, ref))
+    assert not a.held and _rel(a.thrusters, b.thrusters) < 1e-9 and _rel(a.tau_dis_hat, b.tau_dis_hat) < 1e-9
+
+
+def test_general_law_continues_another_run():
+    """continue_from on the compiled path: integrals, estimator, time and counters carried over exactly."""
+    pp, cp = plant_params(), controller_params()
+    old = planar_law(cp, pp, URDF, 'fast')
+    q0 = np.array(pp.initial.q, float)
+    old.reset(q0, 1)
+    mu = old.task.end_effector(q0) + 0.02
+    z = np.zeros(2)
+    for k in range(20):
+        old.update(0.005 * k, q0, np.zeros(5), mu, z, z)
+    new, ref = planar_law(cp, pp, URDF, 'fast'), planar_law(cp, pp, URDF, 'reference')
+    new.continue_from(old)
+    ref.continue_from(old)
+    a, b, c = (law.update(0.1, q0, np.zeros(5), mu, z, z) for law in (old, new, ref))
+    assert np.array_equal(a.thrusters, b.thrusters) and np.array_equal(a.tau_dis_hat, b.tau_dis_hat)
+    assert _rel(c.thrusters, a.thrusters) < 1e-9 and _rel(c.tau_dis_hat, a.tau_dis_hat) < 1e-9
+    assert np.abs(new.ns_integral).max() > 0 and new.stats is old.stats
 
 
 # --- the task-space inertia -------------------------------------------------------------------------------------

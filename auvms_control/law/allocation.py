@@ -44,14 +44,6 @@ class ThrusterAllocation:
             self._pinvs[key] = out
         return out
 
-    def subset_pinvs(self) -> np.ndarray:
-        """Every free-thruster subset's pseudo-inverse, (2^n, n, 3): entry ``mask`` frees thruster i when bit i of
-        ``mask`` is set (the table the compiled law, controller.fastlaw.allocate, looks them up in)."""
-        out = np.zeros((1 << self.n, self.n, 3))
-        for mask in range(1 << self.n):
-            out[mask] = self._weighted_pinv(np.array([(mask >> i) & 1 == 1 for i in range(self.n)]))
-        return out
-
     def allocate(self, wrench) -> tuple[np.ndarray, bool]:
         """(thruster forces within +-max_force, saturated?) for the body wrench [X N, Y N, N N m]."""
         tau = np.asarray(wrench, float)

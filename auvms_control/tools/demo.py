@@ -1,6 +1,6 @@
 """`auvms demo`: the paper's uncertain-condition scenario as real ROS nodes, in lockstep by default.
 
-    auvms demo [--duration S] [--seed N] [--out DIR] [--free-run] [--scenario FILE] [--variant V]
+    auvms demo [--duration S] [--seed N] [--out DIR] [--free-run] [--scenario FILE] [--variant V] [--settle-time S]
 
 The launcher (auvms_control.tools.launch) starts simulator, controller and trajectory (and the recorder, when it is
 built) as separate processes in /auvms with the scenario as their parameter file. This process runs a small
@@ -14,6 +14,13 @@ for the run's variant (the same ``tracking_metrics``), plus ``message_counts`` p
 
 The trajectory starts at the true initial end-effector position at t = 0, as in `auvms evaluate`, so that the
 two can be compared (test_demo.py does).
+
+A URDF robot (``--scenario config/scenarios/bluerov2_circle.yaml``, or a robot YAML): the same run, the simulator
+and controller with ``robot:=`` the scenario (``launch.robot_overrides``; --seed and --variant go into a copy of
+it in DIR/logs), duration by default the scenario's. Its metrics and figures come from the bag, through the
+report (``auvms_control.tools.report``: 3-D task, 6-DOF vehicle, the true lumped disturbance), with the run's
+figures over them (message counts, real-time factor, the recorder's lost samples, the control periods missing);
+test_robot_demo.py compares it with the offline general loop.
 """
 from __future__ import annotations
 
@@ -44,8 +51,9 @@ TOPIC_TYPES = {t.name: t.type for t in CONTRACT}
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument('--duration', type=float, default=DEFAULT_DURATION,
-                        help='sim seconds (default %(default)g: one lap of the circle)')
+    parser.add_argument('--duration', type=float, default=None,
+                        help=f'sim seconds (default {DEFAULT_DURATION:g}: one lap of the circle; a URDF robot: its '
+                             "scenario's simulation.duration)")
     parser.add_argument('--seed', type=int, default=None, help='noise and initial-estimate seed '
                                                                '(default simulation.seed)')
     parser.add_argument('--out', metavar='DIR', default=None,
@@ -54,6 +62,8 @@ def add_arguments(parser) -> None:
                         help='simulator in free-run mode at its real_time_factor (default: lockstep)')
     parser.add_argument('--scenario', default=None, help='scenario file (default config/auvms.yaml)')
     parser.add_argument('--variant', default=None, help='controller variant (default: the scenario\'s)')
+    parser.add_argument('--settle-time', type=float, default=None, metavar='S',
+                        help='RMS/max error and the disturbance figure over t > S (default 10 s, as auvms evaluate)')
 
 
 # --- the monitor --------------------------------------------------------------------------------------------------
@@ -75,7 +85,7 @@ class Monitor:
             'ground_truth/thrusters', 'end_effector/pose', 'controller/tracking_error',
             'controller/disturbance_estimate', 'cmd/thrusters', 'cmd/joint_torques')
 
-    def __init__(self, namespace: str = NAMESPACE):
+    def __init__(self, namespace: str = NAMESPACE, keep: bool = True):
         import rclpy
         from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
         from rclpy.serialization import deserialize_message
@@ -115,7 +125,7 @@ class Monitor:
             topic = t.name
             if topic in live:
                 cb = self._live(topic, live[topic])
-            elif topic in self.KEEP:
+            elif topic in self.KEEP and keep:
                 cb = self._keeper(topic)
             else:
                 cb = self._counter(topic)
@@ -294,10 +304,9 @@ def true_lumped_disturbance(series: dict, plant, ctrl_params) -> np.ndarray:
     from auvms_sim.model.planar import AUVMSModel
 
     from auvms_control.law.controller import TaskSpaceController
-    from auvms_control.tools.evaluate import lumped_disturbance
-    from auvms_control.law.task_model import ModelTerms
+    from auvms_control.tools.evaluate import lumped_disturbance, truth_model
     model = AUVMSModel(plant.model)
-    truth = ModelTerms(model, plant.simulation.backend)
+    truth = truth_model(plant)
     ctrl = TaskSpaceController(ctrl_params, plant)
     fake = SimpleNamespace(model=model, B=thruster_matrix(plant.thrusters), state=None)
     out = np.empty((len(series['t']), 2))
@@ -308,7 +317,7 @@ def true_lumped_disturbance(series: dict, plant, ctrl_params) -> np.ndarray:
     return out
 
 
-def demo_metrics(series: dict, plant, ctrl_params, extra: dict | None = None) -> dict:
+def demo_metrics(series: dict, plant, ctrl_params, extra: dict | None = None, settle_time: float | None = None) -> dict:
     """The `auvms evaluate` figures (tracking_metrics) of a ROS run's series, plus ``extra``."""
     from auvms_sim.model.actuators import thruster_matrix
 
@@ -325,7 +334,8 @@ def demo_metrics(series: dict, plant, ctrl_params, extra: dict | None = None) ->
         from auvms_control.tools.report import lumped_disturbance
         tau_dis = lumped_disturbance(series, plant, ctrl_params)
         reference = 'ground truth, mu_ddot by central differences (report.lumped_disturbance)'
-    m = tracking_metrics(series['t'], error, norms, series.get('tau_dis_hat') if est else None, tau_dis)
+    kw = {} if settle_time is None else {'settle_time': settle_time}
+    m = tracking_metrics(series['t'], error, norms, series.get('tau_dis_hat') if est else None, tau_dis, **kw)
     if est:
         m['disturbance_reference'] = reference
     m.update(extra or {})
@@ -384,20 +394,13 @@ def _default_out() -> str:
     return os.path.join('bags', time.strftime('demo_%Y%m%d_%H%M%S'))
 
 
-def run(args) -> int:
+def _planar_setup(args, duration: float) -> SimpleNamespace:
+    """The paper's robot: the scenario checked as the launcher does, its plant and controller parameters."""
     from auvms_sim.model.planar import AUVMSModel
     from auvms_sim.common.params import ParamError, from_dict, PlantParams, PLANT_SECTIONS
 
     from auvms_control.tools import launch
-    from auvms_control.law.controller import VARIANTS, ControllerParams
-
-    duration = float(args.duration)
-    if not (duration > 0 and math.isfinite(duration)):
-        raise UserError(f'--duration must be a positive number of seconds, got {args.duration}')
-    if args.seed is not None and args.seed < 0:
-        raise UserError(f'--seed must be >= 0, got {args.seed}')
-    if args.variant is not None and args.variant not in VARIANTS:
-        raise UserError(f'unknown variant {args.variant!r} (known: {", ".join(VARIANTS)})')
+    from auvms_control.law.controller import ControllerParams
     try:
         data = launch.scenario_parameters(args.scenario)
         plant = from_dict(PlantParams, {k: data[k] for k in PLANT_SECTIONS})
@@ -408,28 +411,89 @@ def run(args) -> int:
     except ParamError as exc:
         raise UserError(f'bad scenario: {exc}') from None
     seed = plant.simulation.seed if args.seed is None else int(args.seed)
+    # The trajectory from the true initial end effector at t = 0 (as `auvms evaluate`), not the first noisy pose.
+    mu0 = AUVMSModel(plant.model).end_effector(np.array(plant.initial.q, float))
+    return SimpleNamespace(robot=None, plant=plant, ctrl=ctrl, seed=seed, variant=ctrl.variant, rate=ctrl.rate,
+                           scenario=args.scenario, mu0=mu0[:2], overrides={},
+                           common={'simulation.seed': seed, 'controller.variant': ctrl.variant})
+
+
+def _robot_setup(args, robot, out: str) -> SimpleNamespace:
+    """A URDF robot (its scenario or robot YAML): the simulator and controller get it as ``robot:=`` (the
+    launcher's ``robot_overrides``; --seed and --variant go into a copy of the scenario in DIR/logs, since the
+    robot's nodes take both from it), the trajectory node its trajectory section."""
+    import yaml
+
+    from auvms_sim.common.params import ParamError
+    from auvms_control.tools import launch
+    from auvms_control.tools.report.robot import UrdfRobot
+    path = robot.path
+    if args.seed is not None or args.variant is not None:
+        scn = dict(robot.scn)
+        scn['simulation'] = {**scn['simulation'], **({'seed': int(args.seed)} if args.seed is not None else {})}
+        scn['controller'] = {**scn['controller'], **({'variant': args.variant} if args.variant else {})}
+        path = os.path.join(out, 'logs', 'robot_scenario.yaml')
+        with open(path, 'w', encoding='utf-8') as fh:
+            fh.write(f'# auvms demo: {robot.path} with --seed/--variant\n')
+            yaml.safe_dump(scn, fh, default_flow_style=None, sort_keys=False)
+        robot = UrdfRobot(path)
+    per = {}
+    try:
+        launch.robot_overrides(path, per)
+    except ParamError as exc:
+        raise UserError(f'bad robot scenario: {exc}') from None
+    mu0 = robot.end_effector(robot.q0)  # the true initial end effector: the path's start, as the offline loop's
+    return SimpleNamespace(robot=robot, plant=None, ctrl=None, seed=robot.seed, variant=robot.params.variant,
+                           rate=robot.params.rate, scenario=None, mu0=mu0[:2], overrides=per, common={})
+
+
+def run(args) -> int:
+    from auvms_control.tools import launch
+    from auvms_control.law.controller import VARIANTS
+    from auvms_control.tools.evaluate import SETTLE_TIME
+    from auvms_control.tools.report.robot import robot_of
+
+    duration = DEFAULT_DURATION if args.duration is None else float(args.duration)
+    if not (duration > 0 and math.isfinite(duration)):
+        raise UserError(f'--duration must be a positive number of seconds, got {args.duration}')
+    if args.seed is not None and args.seed < 0:
+        raise UserError(f'--seed must be >= 0, got {args.seed}')
+    if args.variant is not None and args.variant not in VARIANTS:
+        raise UserError(f'unknown variant {args.variant!r} (known: {", ".join(VARIANTS)})')
+    settle = SETTLE_TIME if getattr(args, 'settle_time', None) is None else float(args.settle_time)
+    if not (math.isfinite(settle) and settle >= 0):
+        raise UserError(f'--settle-time must be a non-negative number of seconds, got {args.settle_time}')
+    robot = robot_of(args.scenario)
+    if robot is not None and args.duration is None:
+        duration = float(robot.scn['simulation'].get('duration', DEFAULT_DURATION))
     out = os.path.abspath(args.out or _default_out())
+    if robot is None:
+        setup = _planar_setup(args, duration)
+    else:
+        os.makedirs(os.path.join(out, 'logs'), exist_ok=True)
+        setup = _robot_setup(args, robot, out)
+    seed = setup.seed
     os.makedirs(os.path.join(out, 'logs'), exist_ok=True)
     free_run = bool(args.free_run)
 
-    # The trajectory from the true initial end effector at t = 0 (as `auvms evaluate`), not the first noisy pose.
-    mu0 = AUVMSModel(plant.model).end_effector(np.array(plant.initial.q, float))
-    common = {'simulation.seed': seed, 'controller.variant': ctrl.variant}
     # Deeper publisher queues: the monitor and the recorder may fall behind a lockstep run by more than the
     # contract's 10 messages for a moment (a loaded machine); they must not lose any. A long first horizon: the
     # trajectory node, started last, may take seconds to match /clock, while its first message must carry the run.
-    overrides = {
+    overrides = setup.overrides
+    for node, values in {
         # Free run starts in lockstep too (the staged start-up below) and is switched over once the loop runs.
         'simulator': {'duration': duration, 'mode': 'lockstep', 'qos_depth': QOS_DEPTH},
         'controller': {'qos_depth': QOS_DEPTH},
-        'trajectory': {'trajectory.start_from_state': False, 'trajectory.start': [float(x) for x in mu0],
+        'trajectory': {'trajectory.start_from_state': False, 'trajectory.start': [float(x) for x in setup.mu0],
                        'trajectory.start_time': 0.0, 'trajectory.horizon': TRAJECTORY_HORIZON},
-    }
+    }.items():
+        overrides.setdefault(node, {}).update(values)
     nodes = ['simulator', 'controller', 'trajectory', 'recorder']
     from auvms_sim.ros.state_publisher_node import tf2_msgs_problem
     problem = tf2_msgs_problem()
     if problem:  # the run goes on without /tf: nothing of the loop needs it
         print(f'auvms demo: no /tf in the bag: {problem}', file=sys.stderr)
+        overrides.pop('state_publisher', None)
     else:
         nodes.append('state_publisher')  # /tf, /tf_static, robot_description: the robot in Foxglove from the bag
     bag = os.path.join(out, 'demo.mcap')
@@ -440,11 +504,13 @@ def run(args) -> int:
     if not os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE'):
         os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 
-    launcher = launch.Launcher(args.scenario, NAMESPACE, nodes, overrides, common,
+    launcher = launch.Launcher(setup.scenario, NAMESPACE, nodes, overrides, setup.common,
                                log_dir=os.path.join(out, 'logs'))
-    print(f'auvms demo: {ctrl.variant}, {duration:g} s sim, seed {seed}, '
+    what = setup.variant if robot is None else f'{setup.robot.name}, {setup.variant}'
+    print(f'auvms demo: {what}, {duration:g} s sim, seed {seed}, '
           f'{"free run" if free_run else "lockstep"}; output in {out}', file=sys.stderr)
-    monitor = Monitor(NAMESPACE)
+    # The monitor keeps the planar robot's messages for its own series; a URDF robot's figures come from the bag.
+    monitor = Monitor(NAMESPACE, keep=robot is None)
     progress = Progress(duration)
     result = None
 
@@ -494,40 +560,97 @@ def run(args) -> int:
     if result is not None and result.code != 0:
         print(f'auvms demo: {result.describe()}', file=sys.stderr)
 
-    series = series_from_records(monitor.decode())
-    period = 1.0 / ctrl.rate
+    period = 1.0 / setup.rate
     expected = int(math.floor(min(monitor.sim_time, duration) / period + 1e-9)) + 1
     extra = {
-        'variant': ctrl.variant, 'duration_s': float(series['t'][-1]) if len(series['t']) else 0.0, 'seed': seed,
-        'rate_hz': ctrl.rate, 'mode': 'free_run' if free_run else 'lockstep',
+        'variant': setup.variant, 'duration_s': 0.0, 'seed': seed,
+        'rate_hz': setup.rate, 'mode': 'free_run' if free_run else 'lockstep',
         'real_time_factor': monitor.real_time_factor(),
-        'samples': len(series['t']), 'expected_samples': expected,
+        'samples': 0, 'expected_samples': expected,
         'message_counts': dict(monitor.counts),
+        'dropped_samples': _recorder_dropped(os.path.join(out, 'logs', 'recorder.err')),
     }
-    incomplete = _missing(monitor.records, expected, period)
-    if incomplete:
-        extra['missing_samples'] = incomplete
     cdiag = next((v for k, v in monitor.diagnostics.items() if k.endswith('/controller')), {})
     for key, name in (('held_outputs', 'law_held'), ('saturated_updates', 'law_saturated')):
         if name in cdiag:
             extra[key] = int(cdiag[name])
     if code != 0:
         extra['incomplete'] = result.reason if result is not None else 'interrupted'
-    metrics = demo_metrics(series, plant, ctrl, extra) if len(series['t']) else {**extra}
+    if robot is None:
+        metrics = _planar_metrics(monitor, setup, extra, expected, period, out, settle)
+        monitor.close()
+        _write_metrics(metrics, out)
+        if bag and code == 0 and os.path.exists(bag):
+            _report(bag, out, launcher.params_file, settle)
+        return code
     monitor.close()
+    metrics = dict(extra)
+    if code == 0 and os.path.exists(bag):
+        metrics = _robot_metrics(bag, out, setup.robot, extra, expected, period, settle)
+    _write_metrics(metrics, out)
+    return code
+
+
+def _planar_metrics(monitor, setup, extra, expected, period, out, settle) -> dict:
+    """The planar run's metrics from the monitor's records (the same tracking_metrics as the offline loop) and
+    its series (DIR/series.npz)."""
+    series = series_from_records(monitor.decode())
+    extra.update(duration_s=float(series['t'][-1]) if len(series['t']) else 0.0, samples=len(series['t']))
+    incomplete = _missing(monitor.records, expected, period)
+    if incomplete:
+        extra['missing_samples'] = incomplete
+    metrics = demo_metrics(series, setup.plant, setup.ctrl, extra, settle) if len(series['t']) else {**extra}
+    metrics['settle_time_s'] = settle
     if len(series['t']):
         # The series behind the figures, for comparisons (test_demo.py against `auvms evaluate`'s loop).
         np.savez(os.path.join(out, 'series.npz'), t=series['t'], mu_d=series['mu_d'], mu_true=series['mu_true'],
                  thrusters=series['thrusters'], joint_torques=series['joint_torques'],
                  **({'tau_dis_hat': series['tau_dis_hat']} if 'tau_dis_hat' in series else {}))
+    return metrics
+
+
+def _robot_metrics(bag, out, robot, extra, expected, period, settle) -> dict:
+    """A URDF robot's run: its report from the bag (DIR/report/: the same series, metrics and figures as
+    ``auvms report BAG --scenario``), and its metrics with the run's (``extra``: the monitor's message counts, the
+    lockstep real-time factor, the recorder's lost samples) over the report's; DIR/series.npz."""
+    from auvms_control.tools.report import write_report
+    try:
+        r = write_report(bag, os.path.join(out, 'report'), scenario=robot, settle_time=settle)
+    except UserError as exc:
+        print(f'auvms demo: no report: {exc}', file=sys.stderr)
+        return dict(extra)
+    print(f'auvms demo: report in {r["out_dir"]}')
+    m = dict(r['metrics'])
+    series = r['series']
+    t = series['t']
+    # Every control period from t = 0 has its state, its true error and its commands in the bag?
+    ok = np.isfinite(series['mu_d'] - series['mu_true']).all(axis=1) & np.isfinite(series['thrusters']).all(axis=1)
+    have = {int(round(x / period)) for x in t[ok]}
+    miss = sorted(set(range(expected)) - have)
+    m['bag_message_counts'] = m.pop('message_counts')
+    m['bag_dropped_samples'] = m.pop('dropped_samples')
+    m.update({k: v for k, v in extra.items() if k not in ('duration_s', 'samples')})
+    m['samples'] = int(ok.sum())
+    if miss:
+        m['missing_samples'] = {'count': len(miss), 'first_s': [round(k * period, 6) for k in miss[:5]]}
+    np.savez(os.path.join(out, 'series.npz'), t=t, mu_d=series['mu_d'], mu_true=series['mu_true'],
+             thrusters=series['thrusters'], joint_torques=series['joint_torques'],
+             **{k: series[k] for k in ('tau_dis_hat', 'tau_dis', 'error_measured') if k in series})
+    return m
+
+
+def _write_metrics(metrics: dict, out: str):
     path = os.path.join(out, 'metrics.json')
     with open(path, 'w', encoding='utf-8') as fh:
         json.dump(metrics, fh, indent=2)
         fh.write('\n')
     _print_summary(metrics, path)
-    if bag and code == 0 and os.path.exists(bag):
-        _report(bag, out, launcher.params_file)
-    return code
+
+
+def _recorder_dropped(log_path: str) -> int | None:
+    """The samples the recorder counted lost (its closing summary line), None if it has none."""
+    from auvms_control.tools.bench import _recorder_dropped as dropped
+    return dropped(log_path)
 
 
 def _missing(records: dict, expected: int, period: float) -> dict:
@@ -544,9 +667,11 @@ def _missing(records: dict, expected: int, period: float) -> dict:
 def _print_summary(m: dict, path: str):
     def mm(v):
         return '-' if v is None else f'{v * 1e3:.3f} mm'
-    lines = [f'auvms demo: {m["variant"]} over ROS ({m["mode"]}), {m["duration_s"]:g} s sim',
-             f'  rms error after 10 s   {mm(m.get("rms_error_m"))}',
-             f'  max error after 10 s   {mm(m.get("max_error_m"))}',
+    settle = f'{m.get("settle_time_s", 10.0):g} s'
+    what = m['variant'] if not m.get('robot') else f'{m["robot"]}, {m["variant"]}'
+    lines = [f'auvms demo: {what} over ROS ({m["mode"]}), {m["duration_s"]:g} s sim',
+             f'  rms error after {settle:<6} {mm(m.get("rms_error_m"))}',
+             f'  max error after {settle:<6} {mm(m.get("max_error_m"))}',
              f'  converged (< 1 cm) at  ' + ('-' if m.get('convergence_time_s') is None
                                             else f'{m["convergence_time_s"]:.2f} s'),
              f'  max |tau|              ' + ('-' if m.get('max_control_norm') is None
@@ -561,13 +686,13 @@ def _print_summary(m: dict, path: str):
     print('\n'.join(lines))
 
 
-def _report(bag: str, out: str, params_file: str):
+def _report(bag: str, out: str, params_file: str, settle: float):
     try:
         from auvms_control.tools.report import write_report
     except ImportError:
         return
     try:
-        r = write_report(bag, os.path.join(out, 'report'), scenario=params_file)
+        r = write_report(bag, os.path.join(out, 'report'), scenario=params_file, settle_time=settle)
         print(f'auvms demo: report in {r["out_dir"]}')
     except UserError as exc:
         print(f'auvms demo: no report: {exc}', file=sys.stderr)

@@ -31,8 +31,10 @@ from auvms_sim.common.params import ParamError, load_yaml, plant_params
 from auvms_sim.plant.plant import Plant
 
 from auvms_control.tools.cli import UserError, write_json
-from auvms_control.law.controller import NULLSPACE_VARIANTS, PAPER_VARIANTS, VARIANTS, TaskSpaceController, control_norm, controller_params
-from auvms_control.law.task_model import ModelTerms
+from auvms_control.law.controller import (NULLSPACE_VARIANTS, PAPER_VARIANTS, PLANAR_URDF, VARIANTS,
+                                          TaskSpaceController, control_norm, controller_params)
+from auvms_control.law.general.law import generalized_force
+from auvms_control.law.general.task import TaskModel
 from auvms_control.trajectory.planner import Trajectory, trajectory_params
 
 SETTLE_TIME = 10.0        # s: the figures after the initial transient
@@ -80,18 +82,31 @@ def task_space_disturbance(terms: dict, mu_ddot, tau_cmd) -> np.ndarray:
     return terms['M_mu'] @ mu_ddot + terms['N_mu'] - terms['J_bar'].T @ tau_cmd
 
 
-def lumped_disturbance(ctrl: TaskSpaceController, plant: Plant, truth: ModelTerms, thrust_cmd,
+def truth_model(pp, backend: str | None = None) -> TaskModel:
+    """The true planar robot's terms (M, n with friction and current; ``mass_bias``), for tau_dis: the general
+    task model of config/auvms_planar.urdf with the plant's own parameters ``pp`` (PlantParams), unscaled."""
+    import os
+
+    from auvms_sim.common.params import config_dir
+    from auvms_sim.model.dynamics import RobotModel
+    from auvms_sim.model.description import description_from_planar_params
+    desc = description_from_planar_params(pp.model, os.path.join(config_dir(), PLANAR_URDF), pp.thrusters, pp.motors)
+    return TaskModel(RobotModel(desc), pp.simulation.backend if backend is None else backend)
+
+
+def lumped_disturbance(ctrl: TaskSpaceController, plant: Plant, truth: TaskModel, thrust_cmd,
                        torque_cmd) -> np.ndarray:
     """tau_dis = M_mu_hat mu_ddot + N_mu_hat - J_bar^T tau_cmd at the plant's true state (noise-free).
 
-    ``truth``: ModelTerms of ``plant.model`` (the true dynamics, for mu_ddot with the actual actuator forces).
+    ``truth``: ``truth_model`` of the plant (the true dynamics, for mu_ddot with the actual actuator forces).
     """
     s = plant.state
     tau_actual = plant.model.generalized_input(s.q, plant.B @ s.thrust, s.joint_torque)
     M_true, n_true = truth.mass_bias(s.q, s.qd)
     qdd = np.linalg.solve(M_true, tau_actual + plant.model.generalized_disturbance(s.q) - n_true)
     tm = ctrl.task.evaluate(s.q, s.qd, with_mdot=False)
-    tau_cmd = ctrl.model.generalized_input(s.q, ctrl.allocation.B @ thrust_cmd, torque_cmd)
+    law = ctrl.law
+    tau_cmd = generalized_force(tm['Jv'], law.allocation.B @ thrust_cmd, torque_cmd, law.model.joint_v, law.nv)
     return task_space_disturbance(tm, tm['J'] @ qdd + tm['jdqd'], tau_cmd)
 
 
@@ -147,7 +162,7 @@ def run_closed_loop(scenario='auvms.yaml', variant: str | None = None, duration:
     times = np.arange(n) * sub * plant.dt
     mu_d, mud_d, mudd_d = traj.sample_many(times)
     est = cp.has_estimator and disturbance_reference
-    truth = ModelTerms(plant.model, plant_pp.simulation.backend)
+    truth = truth_model(plant_pp) if est else None
     S = {k: np.zeros((n, w)) for k, w in (('mu', 2), ('error', 2), ('error_measured', 2), ('thrusters', 4),
                                           ('joint_torques', 2), ('tau_dis_hat', 2), ('tau_dis', 2), ('q', 5))}
     S['control_norm'] = np.zeros(n)
@@ -155,7 +170,7 @@ def run_closed_loop(scenario='auvms.yaml', variant: str | None = None, duration:
     wall = time.perf_counter()
     for k in range(n):
         out = ctrl.update(meas.t, meas.q, meas.qd, mu_d[k], mud_d[k], mudd_d[k])
-        mu = truth.kinematics(plant.state.q, plant.state.qd)[0]
+        mu = plant.model.end_effector(plant.state.q)
         S['mu'][k], S['error'][k], S['error_measured'][k] = mu, mu_d[k] - mu, out.error
         S['thrusters'][k], S['joint_torques'][k], S['tau_dis_hat'][k] = out.thrusters, out.joint_torques, \
             out.tau_dis_hat

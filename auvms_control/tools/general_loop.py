@@ -39,7 +39,7 @@ from auvms_sim.model import dynamics as D
 from auvms_sim.model import kernel as Kn
 from auvms_sim.plant.robot_plant import PLANT_SCENARIO, RobotPlant, initial_state, read_scenario, truth_description
 
-from auvms_control.law.general.law import SCENARIO_CONTROLLER, VARIANTS, GeneralLaw, law_params
+from auvms_control.law.general.law import PAPER_VARIANTS, SCENARIO_CONTROLLER, VARIANTS, GeneralLaw, law_params
 
 # The issue-12 scenario (config/scenarios/bluerov2_circle.yaml holds the same numbers, with comments).
 DEFAULT_SCENARIO = {
@@ -139,8 +139,9 @@ def run_closed_loop(scenario, variant: str | None = None, duration: float | None
 
 
 def evaluate(scenario_path: str, seed: int | None = None, duration: float | None = None,
-             variants=VARIANTS, backend: str | None = None, log=None) -> dict:
-    """{variant: metrics} of the general closed loop for ``variants`` (default the paper's four)."""
+             variants=PAPER_VARIANTS, backend: str | None = None, log=None) -> dict:
+    """{variant: metrics} of the general closed loop for ``variants`` (default the paper's four; also
+    pid_nullspace and smc)."""
     scn = load_scenario(scenario_path)
     unknown = [v for v in variants if v not in VARIANTS]
     if unknown:
@@ -167,7 +168,7 @@ def main(argv=None) -> int:
                                                        'bluerov2_circle.yaml'))
     ap.add_argument('--seed', type=int, default=None)
     ap.add_argument('--duration', type=float, default=None)
-    ap.add_argument('--variants', nargs='+', default=list(VARIANTS))
+    ap.add_argument('--variants', nargs='+', default=list(PAPER_VARIANTS), choices=VARIANTS)
     ap.add_argument('--backend', choices=('fast', 'reference'), default=None)
     ap.add_argument('--json', metavar='FILE', default=None)
     args = ap.parse_args(argv)

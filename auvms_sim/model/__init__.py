@@ -1,7 +1,8 @@
 """The robot models.
 
-The planar robot of the paper: ``planar`` (``AUVMSModel``: Pinocchio + Fossen's hydrodynamics, the reference),
-``fastdyn`` (its compiled closed form) and ``actuators`` (thruster matrix B, lags, saturation).
+The planar robot of the paper: ``planar`` (``AUVMSModel``: Pinocchio + Fossen's hydrodynamics, the reference
+and the test oracle; at run time the planar robot is a description like any other, on the compiled kernel) and
+``actuators`` (thruster matrix B, lags, saturation).
 
 Any vehicle-manipulator from a URDF (docs/robot_model.md): description, general dynamics, compiled kernel.
 

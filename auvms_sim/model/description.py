@@ -135,6 +135,7 @@ class RobotDescription:
     environment: Environment
     sensors: Sensors
     friction_smoothing: float = 0.01
+    urdf_xml: str = ''            # the URDF itself, when it is not a file (``planar_urdf``; then urdf is '')
 
     def replace_environment(self, **changes) -> 'RobotDescription':
         """A copy with environment fields changed (arrays accepted as lists)."""
@@ -143,7 +144,7 @@ class RobotDescription:
         return dataclasses.replace(self, environment=dataclasses.replace(self.environment, **ch))
 
     def build_model(self) -> pin.Model:
-        model = build_pinocchio_model(self.urdf, self.root, self.environment.gravity)
+        model = build_pinocchio_model(self.urdf, self.root, self.environment.gravity, self.urdf_xml)
         armature = np.zeros(model.nv)
         for j in self.joints:
             armature[model.joints[model.getJointId(j.name)].idx_v] = j.armature
@@ -164,13 +165,15 @@ def root_joint(root: str):
     raise ParamError('robot.root', f'must be one of {", ".join(ROOTS)}; got {root!r}')
 
 
-def build_pinocchio_model(urdf: str, root: str, gravity: float = 9.81) -> pin.Model:
-    """``pinocchio.buildModelFromUrdf`` with the root joint; model.gravity = (0, 0, -g) (world z up)."""
+def build_pinocchio_model(urdf: str, root: str, gravity: float = 9.81, xml: str = '') -> pin.Model:
+    """``pinocchio.buildModelFromUrdf`` (or ``buildModelFromXML`` of the text ``xml`` if given) with the root
+    joint; model.gravity = (0, 0, -g) (world z up)."""
     rj = root_joint(root)
+    build, src = (pin.buildModelFromXML, xml) if xml else (pin.buildModelFromUrdf, urdf)
     try:
-        model = pin.buildModelFromUrdf(urdf) if rj is None else pin.buildModelFromUrdf(urdf, rj)
+        model = build(src) if rj is None else build(src, rj)
     except Exception as exc:  # noqa: BLE001 - Pinocchio raises plain RuntimeError/ValueError
-        raise ParamError('robot.urdf', f'{urdf}: {exc}') from None
+        raise ParamError('robot.urdf', f'{urdf or "<urdf text>"}: {exc}') from None
     model.gravity = pin.Motion(np.array([0.0, 0.0, -gravity, 0.0, 0.0, 0.0]))
     return model
 
@@ -396,13 +399,50 @@ def description_from_dict(data: dict, base_dir: str = '.') -> RobotDescription:
 
 # --- the planar robot of auvms.yaml -------------------------------------------------------------------------
 
-def description_from_planar_params(params, urdf: str, thrusters=None, motors=None) -> RobotDescription:
-    """Adapter: ``auvms_sim.common.params.ModelParams`` (config/auvms.yaml's ``model``) + config/auvms_planar.urdf.
+def planar_urdf(params) -> str:
+    """The URDF (text) of the planar robot of ``ModelParams``: its rigid body exactly as
+    ``auvms_sim.model.planar.build_pinocchio_model`` builds it (box hull at base_link's origin; links along x
+    from their joints, solid cylinders with the centre of mass mid-link; the arm base at ``arm.base``; the
+    end effector at the tip of link 2). config/auvms_planar.urdf is this text's numbers for config/auvms.yaml
+    (with visuals); a model from the text follows any parameter set (a scenario's spread, ideal.yaml)."""
+    v, a = params.vehicle, params.arm
+    r = repr  # the shortest text that parses back to the same double
 
+    def inertial(m, c, ixx, iyy, izz):
+        return (f'<inertial><origin xyz="{r(c)} 0 0" rpy="0 0 0"/><mass value="{r(m)}"/>'
+                f'<inertia ixx="{r(ixx)}" ixy="0" ixz="0" iyy="{r(iyy)}" iyz="0" izz="{r(izz)}"/></inertial>')
+    m, L, W, H = float(v.mass), float(v.length), float(v.width), float(v.height)
+    hull = inertial(m, 0.0, m * (W**2 + H**2) / 12.0, m * (L**2 + H**2) / 12.0, m * (L**2 + W**2) / 12.0)
+    parts = ['<?xml version="1.0"?>', '<robot name="auvms_planar">', f'<link name="base_link">{hull}</link>']
+    parent, origin = 'base_link', (float(a.base[0]), float(a.base[1]))
+    for i in range(2):
+        mi, Li, ri = float(a.link_masses[i]), float(a.link_lengths[i]), float(a.link_radii[i])
+        it = mi * (3 * ri**2 + Li**2) / 12.0
+        parts += [f'<joint name="joint{i + 1}" type="revolute"><parent link="{parent}"/><child link="link{i + 1}"/>'
+                  f'<origin xyz="{r(origin[0])} {r(origin[1])} 0" rpy="0 0 0"/><axis xyz="0 0 1"/>'
+                  f'<limit lower="-3.141592653589793" upper="3.141592653589793" effort="1e9" velocity="1e9"/>'
+                  f'</joint>',
+                  f'<link name="link{i + 1}">{inertial(mi, 0.5 * Li, 0.5 * mi * ri**2, it, it)}</link>']
+        parent, origin = f'link{i + 1}', (Li, 0.0)
+    parts += ['<joint name="end_effector_joint" type="fixed"><parent link="link2"/><child link="end_effector"/>'
+              f'<origin xyz="{r(origin[0])} 0 0" rpy="0 0 0"/></joint>', '<link name="end_effector"/>', '</robot>']
+    return '\n'.join(parts)
+
+
+def description_from_planar_params(params, urdf: str | None = None, thrusters=None, motors=None) -> RobotDescription:
+    """Adapter: ``auvms_sim.common.params.ModelParams`` (config/auvms.yaml's ``model``) + the planar URDF.
+
+    ``urdf``: a URDF file (config/auvms_planar.urdf: the rigid body of config/auvms.yaml's numbers), or None:
+    the rigid body of ``params`` themselves (``planar_urdf``), what the planar ``Plant`` integrates.
     Hull: M_A = diag(m11, m22, 0, 0, 0, m33), D_l and D_q likewise (the out-of-plane entries never act in the
     plane). Links: a cylinder along each link's x from its joint, C_a = 1 (m' = rho pi r^2), drag_coefficient
     of the arm. Disturbance [X, Y, N, tau1, tau2] -> vehicle wrench [X, Y, 0, 0, 0, N] (body) and joint torques.
     Optional ``ThrusterParams``/``MotorParams`` give the planar thrusters (in the z = 0 plane) and motors.
+    Gravity and buoyancy act out of the plane: g(eta) = 0 in the plane, exactly (no volume, z = 0 everywhere).
+
+    The coordinates are those of ``AUVMSModel``: the root is Pinocchio's composite PX-PY-RZ with identity
+    placements, so q = [x, y, psi, theta1, theta2] and v = [x_dot, y_dot, psi_dot, theta1_dot, theta2_dot]
+    (world-frame rates), as the planar model's q and q_dot, with no conversion.
     """
     v, a, e = params.vehicle, params.arm, params.environment
     six = lambda x: np.array([x[0], x[1], 0.0, 0.0, 0.0, x[2]], float)  # noqa: E731
@@ -426,5 +466,6 @@ def description_from_planar_params(params, urdf: str, thrusters=None, motors=Non
     env = Environment(e.fluid_density, 9.81, np.array([e.current[0], e.current[1], 0.0]),
                       np.array([d[0], d[1], 0.0, 0.0, 0.0, d[2]]), np.array(d[3:5], float),
                       e.hydrodynamics, e.added_mass, e.damping, True, e.friction)
-    return RobotDescription('auvms_planar', os.path.abspath(urdf), 'planar', 'end_effector', 'base_link',
-                            tuple(bodies), tuple(th), joints, env, Sensors(), a.friction_smoothing)
+    xml = planar_urdf(params) if urdf is None else ''
+    return RobotDescription('auvms_planar', '' if urdf is None else os.path.abspath(urdf), 'planar', 'end_effector',
+                            'base_link', tuple(bodies), tuple(th), joints, env, Sensors(), a.friction_smoothing, xml)

@@ -109,9 +109,26 @@ class RobotModel:
         self.vehicle_wrench = np.array(env.vehicle_wrench, float)
         self.joint_disturbance = np.zeros(self.nv)
         self.joint_disturbance[self.joint_v] = env.joint_torques
+        self.payload = 0.0
+        self._payload_nominal = None   # the end-effector body's inertia without a payload (set_payload)
 
     def createData(self) -> 'RobotData':  # noqa: N802 - Pinocchio's spelling
         return RobotData(self)
+
+    def set_payload(self, mass: float) -> None:
+        """A point mass (kg) held at the end-effector frame, carried by the rigid body of that frame's joint
+        (0 removes it): that body's Pinocchio inertia becomes the exact sum (mass, centre of mass, inertia). No
+        fluid terms. A kernel of this model needs ``KernelPlant.repack`` after it."""
+        mass = float(mass)
+        if not (np.isfinite(mass) and mass >= 0.0):
+            raise ValueError(f'payload: expected a mass >= 0 kg, got {mass!r}')
+        f = self.pin.frames[self.ee_frame]
+        j = f.parentJoint
+        if self._payload_nominal is None:
+            self._payload_nominal = pin.Inertia(self.pin.inertias[j])
+        point = pin.Inertia(mass, np.array(f.placement.translation), np.zeros((3, 3)))
+        self.pin.inertias[j] = self._payload_nominal + point if mass > 0.0 else self._payload_nominal
+        self.payload = mass
 
     def neutral(self) -> np.ndarray:
         return pin.neutral(self.pin)

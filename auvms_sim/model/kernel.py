@@ -24,6 +24,10 @@ multiplications by exact zeros and ones of massless bodies, identity rotations, 
 coordinate axis; and ``KernelPlant.advance`` is one compiled call per control period on flat buffers. The public
 functions (``mass_matrix``, ``bias_terms``, ``forward_dynamics``, ``rk4_step``, ``plant_steps``) keep their
 signatures and allocate one scratch buffer per call.
+
+The planar ``Plant`` (auvms_sim/plant/plant.py) runs on ``planar_steps`` (the steps with a check and the planar
+sensors after each, one call per control period, on a ``KernelPlant``'s buffers packed with
+``fuse_planar_root``); ``KernelPlant.update_conditions`` / ``repack`` take a run's changes of the model.
 """
 from __future__ import annotations
 
@@ -63,7 +67,7 @@ except ImportError:  # plain Python (slow) without numba
         return f
     njit_raw = njit_inline = njit_int = njit_nrt_int = njit
 
-FREE, REVOLUTE, PRISMATIC = 0, 1, 2
+FREE, REVOLUTE, PRISMATIC, PLANAR = 0, 1, 2, 3   # PLANAR: a fused PX-PY-RZ root (pack(..., fuse_planar_root))
 # mask bits of the RNEA terms (for term-by-term checks)
 T_RIGID, T_ADDED, T_DAMP, T_RESTORE, T_FRICTION, T_INPUT, T_DIST = 1, 2, 4, 8, 16, 32, 64
 T_ALL = 127
@@ -83,8 +87,22 @@ def _axis_of(j):
     raise NotImplementedError(f'joint type {s} is not supported by the kernel')
 
 
-def pack(model: RobotModel) -> Kernel:
-    """The model as the kernel's arrays."""
+def _is_planar_root(jm, M0, parent) -> bool:
+    """The composite joint is the planar root: PX, PY, RZ with identity placements, on the world."""
+    c = jm.extract()
+    return (parent < 0 and M0.isIdentity() and [x.shortname() for x in c.joints] == ['JointModelPX', 'JointModelPY',
+                                                                                    'JointModelRZ']
+            and all(P.isIdentity() for P in c.jointPlacements))
+
+
+def pack(model: RobotModel, fuse_planar_root: bool = False) -> Kernel:
+    """The model as the kernel's arrays.
+
+    ``fuse_planar_root``: a root composite PX-PY-RZ with identity placements (the planar root) becomes one
+    3-DOF entry (``PLANAR``: R = Rz(psi), p = (x, y, 0), velocity the world-frame rates, S(q) = [R^T e_x,
+    R^T e_y; e_z]) instead of three 1-DOF entries with two massless bodies between them: the same terms (the
+    operations of the three entries on exact zeros and ones left out), a sixth less time per control period
+    on the planar robot (docs/robot_model.md). The planar ``Plant`` uses it; ``kinematics`` knows the three entries only."""
     pm = model.pin
     entries = []   # (parent entry, type, axis, R0, p0, iq, iv, pin joint or -1)
     last = {0: -1}  # pin joint -> its last kernel entry
@@ -95,6 +113,9 @@ def pack(model: RobotModel) -> Kernel:
         s = jm.shortname()
         if s == 'JointModelFreeFlyer':
             entries.append([parent, FREE, np.zeros(3), M0.rotation, M0.translation, jm.idx_q, jm.idx_v, j])
+        elif s == 'JointModelComposite' and fuse_planar_root and _is_planar_root(jm, M0, parent):
+            entries.append([parent, PLANAR, np.array([0.0, 0.0, 1.0]), np.eye(3), np.zeros(3), jm.idx_q, jm.idx_v,
+                            j])
         elif s == 'JointModelComposite':
             comps, places = list(jm.extract().joints), list(jm.extract().jointPlacements)
             iq, iv = jm.idx_q, jm.idx_v
@@ -109,13 +130,13 @@ def pack(model: RobotModel) -> Kernel:
             entries.append([parent, kind, ax, M0.rotation, M0.translation, jm.idx_q, jm.idx_v, j])
         last[j] = len(entries) - 1
     nb = len(entries)
-    bi = np.zeros((nb, 4), np.int64)
+    bi = np.zeros((nb, 5), np.int64)   # parent, kind, idx_q, idx_v, R0 is the identity (exactly)
     bax, bp0 = np.zeros((nb, 3)), np.zeros((nb, 3))
     bR0 = np.zeros((nb, 3, 3))
     bI, bMA = np.zeros((nb, 6, 6)), np.zeros((nb, 6, 6))
     bW, bB = np.zeros((nb, 4)), np.zeros((nb, 4))
     for k, (par, kind, ax, R0, p0, iq, iv, j) in enumerate(entries):
-        bi[k] = par, kind, iq, iv
+        bi[k] = par, kind, iq, iv, int(np.array_equal(R0, np.eye(3)))
         bax[k], bR0[k], bp0[k] = ax, R0, p0
         if j > 0:
             inertia = pm.inertias[j]
@@ -147,19 +168,29 @@ def pack(model: RobotModel) -> Kernel:
             bB[k] = model.rho * model.g * vol[k], *(vcb[k] / vol[k])
     veh = ent_of.get(model.vehicle_joint, -1)
     glob = np.zeros(8)
-    glob[0:3] = model.current
     glob[3] = model.eps
     glob[4] = veh
-    Xv = model.vehicle_X
-    nth = model.B.shape[1]
-    Bj = Xv.T @ model.B if veh >= 0 else np.zeros((6, nth))
-    wd = Xv.T @ model.vehicle_wrench if veh >= 0 else np.zeros(6)
+    current, Bj, wd, jdist = conditions(model, veh >= 0)
+    glob[0:3] = current
     a = lambda x, shape: np.ascontiguousarray(np.array(x, float).reshape(shape))  # noqa: E731
     nd, ns = len(dk), len(sk)
     return Kernel(bi, bax, bR0, bp0, bI, bMA, bW, bB, np.array(dk, np.int64), a(dX, (nd, 6, 6)), a(dl, (nd, 6)),
                   a(dq, (nd, 6)), np.array(sk, np.int64), a(sf, (ns, 8)), glob, np.array(pm.armature, float),
-                  model.coulomb.copy(), model.viscous.copy(), model.joint_disturbance.copy(),
-                  np.ascontiguousarray(Bj), wd, model.joint_v.astype(np.int64), GL_S.copy(), GL_W.copy())
+                  model.coulomb.copy(), model.viscous.copy(), jdist, Bj, wd, model.joint_v.astype(np.int64),
+                  GL_S.copy(), GL_W.copy())
+
+
+def conditions(model: RobotModel, vehicle: bool = True):
+    """(current (3, world), Bj (6 x N), wd (6), jdist (nv)): the kernel's arrays of what may change in a run
+    (the water, the thrusters' effect, the disturbance), from the model's ``current``, ``B``, ``vehicle_wrench``
+    and ``joint_disturbance``; Bj and wd moved from the vehicle link's frame to its joint's. ``vehicle``: the
+    vehicle link is in the tree (not a fixed base)."""
+    Xv = model.vehicle_X
+    nth = model.B.shape[1]
+    Bj = Xv.T @ model.B if vehicle else np.zeros((6, nth))
+    wd = Xv.T @ model.vehicle_wrench if vehicle else np.zeros(6)
+    return (np.array(model.current, float), np.ascontiguousarray(Bj, float), np.array(wd, float),
+            np.array(model.joint_disturbance, float))
 
 
 # --- small linear algebra -------------------------------------------------------------------------------------
@@ -396,7 +427,7 @@ def _dims(K):
     bi = K.bi
     nq = 0
     for k in range(bi.shape[0]):
-        nq = max(nq, bi[k, 2] + (7 if bi[k, 1] == FREE else 1))
+        nq = max(nq, bi[k, 2] + (7 if bi[k, 1] == FREE else 3 if bi[k, 1] == PLANAR else 1))
     return (bi.shape[0], K.arm.shape[0], nq, K.Bj.shape[1], K.jv.shape[0], K.dk.shape[0], K.sk.shape[0],
             K.gls.shape[0])
 
@@ -552,6 +583,10 @@ def _placements_i(q, K, R, p, oR):
             j22 = 1 - 2 * (x * x + y * y)
             for i in range(3):
                 p[k, i] = bp0[k, i] + bR0[k, i, 0] * q[iq] + bR0[k, i, 1] * q[iq + 1] + bR0[k, i, 2] * q[iq + 2]
+        elif kind == PLANAR:   # R0 = I, p0 = 0 (pack): R = Rz(psi), p = (x, y, 0)
+            c, s = np.cos(q[iq + 2]), np.sin(q[iq + 2])
+            j00, j01, j02, j10, j11, j12, j20, j21, j22 = c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0
+            p[k, 0], p[k, 1], p[k, 2] = q[iq], q[iq + 1], 0.0
         elif kind == REVOLUTE:
             th = q[iq]
             c, s = np.cos(th), np.sin(th)
@@ -573,15 +608,25 @@ def _placements_i(q, K, R, p, oR):
             for i in range(3):
                 p[k, i] = bp0[k, i] + q[iq] * (bR0[k, i, 0] * bax[k, 0] + bR0[k, i, 1] * bax[k, 1]
                                                  + bR0[k, i, 2] * bax[k, 2])
-        for i in range(3):
-            a0, a1, a2 = bR0[k, i, 0], bR0[k, i, 1], bR0[k, i, 2]
-            R[k, i, 0] = a0 * j00 + a1 * j10 + a2 * j20
-            R[k, i, 1] = a0 * j01 + a1 * j11 + a2 * j21
-            R[k, i, 2] = a0 * j02 + a1 * j12 + a2 * j22
+        rid = bi[k, 4] != 0          # R0 = I: R = J (the products below by exact ones and zeros skipped)
+        if rid:
+            R[k, 0, 0], R[k, 0, 1], R[k, 0, 2] = j00, j01, j02
+            R[k, 1, 0], R[k, 1, 1], R[k, 1, 2] = j10, j11, j12
+            R[k, 2, 0], R[k, 2, 1], R[k, 2, 2] = j20, j21, j22
+        else:
+            for i in range(3):
+                a0, a1, a2 = bR0[k, i, 0], bR0[k, i, 1], bR0[k, i, 2]
+                R[k, i, 0] = a0 * j00 + a1 * j10 + a2 * j20
+                R[k, i, 1] = a0 * j01 + a1 * j11 + a2 * j21
+                R[k, i, 2] = a0 * j02 + a1 * j12 + a2 * j22
         if par < 0:
             for i in range(3):
                 for j in range(3):
                     oR[k, i, j] = R[k, i, j]
+        elif rid and kind == PRISMATIC:   # R = I
+            for i in range(3):
+                for j in range(3):
+                    oR[k, i, j] = oR[par, i, j]
         else:
             for i in range(3):
                 for j in range(3):
@@ -639,6 +684,16 @@ def _eval(q, v, thrust, tau_j, K, mask, what, W, out, M):
                 for i in range(6):
                     Vk[i] += v[iv + i]
                 # a += v x (S qd) = v x v = 0
+            elif kind == PLANAR:
+                # a root (pack): V = S qd = [R^T (x_dot, y_dot, 0); (0, 0, psi_dot)], A = S_dot qd = -w x v
+                xd, yd, wz = v[iv], v[iv + 1], v[iv + 2]
+                lx = R[k, 0, 0] * xd + R[k, 1, 0] * yd
+                ly = R[k, 0, 1] * xd + R[k, 1, 1] * yd
+                Vk[0] += lx
+                Vk[1] += ly
+                Vk[5] += wz
+                Ak[0] += ly * wz
+                Ak[1] -= lx * wz
             else:
                 qd = v[iv]
                 t0, t1, t2 = bax[k, 0] * qd, bax[k, 1] * qd, bax[k, 2] * qd
@@ -794,6 +849,10 @@ def _eval(q, v, thrust, tau_j, K, mask, what, W, out, M):
             if kind == FREE:
                 for i in range(6):
                     out[iv + i] = Fk[i]
+            elif kind == PLANAR:     # S^T F: (R f)_x, (R f)_y, n_z
+                out[iv] = R[k, 0, 0] * Fk[0] + R[k, 0, 1] * Fk[1]
+                out[iv + 1] = R[k, 1, 0] * Fk[0] + R[k, 1, 1] * Fk[1]
+                out[iv + 2] = Fk[5]
             elif kind == REVOLUTE:
                 out[iv] = bax[k, 0] * Fk[3] + bax[k, 1] * Fk[4] + bax[k, 2] * Fk[5]
             else:
@@ -836,7 +895,7 @@ def _eval(q, v, thrust, tau_j, K, mask, what, W, out, M):
             M[i, i] = K.arm[i]
         for k in range(nb - 1, -1, -1):
             par, kind, iv = bi[k, 0], bi[k, 1], bi[k, 3]
-            ncol = 6 if kind == FREE else 1
+            ncol = 6 if kind == FREE else 3 if kind == PLANAR else 1
             I = Ic[k]
             # F = Ic S (columns), then carried up the tree: M[anc, iv + c] = S_anc^T X^T ... F
             a0, a1, a2 = bax[k, 0], bax[k, 1], bax[k, 2]
@@ -844,6 +903,8 @@ def _eval(q, v, thrust, tau_j, K, mask, what, W, out, M):
                 for i in range(6):
                     if kind == FREE:
                         Fc[i, c] = I[i, c]
+                    elif kind == PLANAR:   # S's columns: [R^T e_x; 0], [R^T e_y; 0], [0; e_z]
+                        Fc[i, c] = I[i, 5] if c == 2 else I[i, 0] * R[k, c, 0] + I[i, 1] * R[k, c, 1]
                     elif kind == REVOLUTE:
                         Fc[i, c] = I[i, 3] * a0 + I[i, 4] * a1 + I[i, 5] * a2
                     else:
@@ -856,6 +917,10 @@ def _eval(q, v, thrust, tau_j, K, mask, what, W, out, M):
                     if jkind == FREE:
                         for r in range(6):
                             M[jv + r, iv + c] += Fc[r, c]
+                    elif jkind == PLANAR:
+                        M[jv, iv + c] += R[j, 0, 0] * Fc[0, c] + R[j, 0, 1] * Fc[1, c]
+                        M[jv + 1, iv + c] += R[j, 1, 0] * Fc[0, c] + R[j, 1, 1] * Fc[1, c]
+                        M[jv + 2, iv + c] += Fc[5, c]
                     elif jkind == REVOLUTE:
                         M[jv, iv + c] += b0 * Fc[3, c] + b1 * Fc[4, c] + b2 * Fc[5, c]
                     else:
@@ -994,6 +1059,10 @@ def _integrate(q, xi, K, out):
         out[i] = q[i]
     for k in range(bi.shape[0]):
         kind, iq, iv = bi[k, 1], bi[k, 2], bi[k, 3]
+        if kind == PLANAR:     # world-frame coordinates and rates: a vector space
+            for i in range(3):
+                out[iq + i] = q[iq + i] + xi[iv + i]
+            continue
         if kind != FREE:
             out[iq] = q[iq] + xi[iv]
             continue
@@ -1261,19 +1330,129 @@ def _advance(q, v, thr, tj, thr_cmd, tj_cmd, fb, ib, wb, h, n, added):
     return _plant_steps_w(q, v, thr, tj, thr_cmd, tj_cmd, lo, hi, tc, tmax, ttc, h, n, K, added, W)
 
 
+@njit_int
+def _planar_steps_w(q, v, thr, tj, work, zf, mq, mqd, mnu, thr_cmd, tj_cmd, noise, row, lag, std, thr_lo, thr_hi,
+                    thr_tc, tj_max, tj_tc, h, n, K, added, W):
+    """planar_steps in the prepared workspace W, on the state q, v, thr, tj, work (updated in place)."""
+    nth, nj, nq, nv = thr.shape[0], tj.shape[0], q.shape[0], v.shape[0]
+    thr3, tj3, ft, jt, dthr, dtj, qn, vn = W.thr3, W.tj3, W.ft, W.jt, W.dthr, W.dtj, W.qn, W.vn
+    for i in range(nth):
+        ft[i] = min(max(thr_cmd[i], thr_lo[i]), thr_hi[i])
+    for i in range(nj):
+        jt[i] = min(max(tj_cmd[i], -tj_max[i]), tj_max[i])
+    for s in range(3):   # the lags' decay at the stage times s h / 2 (the same every step)
+        t = 0.5 * h * s
+        for i in range(nth):
+            dthr[s, i] = np.exp(-t / thr_tc[i]) if thr_tc[i] > 0 else 0.0
+        for i in range(nj):
+            dtj[s, i] = np.exp(-t / tj_tc[i]) if tj_tc[i] > 0 else 0.0
+    for k in range(n):
+        for s in range(3):
+            for i in range(nth):
+                thr3[s, i] = ft[i] + (thr[i] - ft[i]) * dthr[s, i]
+            for i in range(nj):
+                tj3[s, i] = jt[i] + (tj[i] - jt[i]) * dtj[s, i]
+        wn = work[0] + _rk4_w(q, v, thr3, tj3, h, K, added, W, qn, vn)
+        finite = np.isfinite(wn)
+        for i in range(nq):
+            finite = finite and np.isfinite(qn[i])
+        for i in range(nv):
+            finite = finite and np.isfinite(vn[i])
+        if not finite:
+            return k     # the state stays at the last good step
+        for i in range(nq):
+            q[i] = qn[i]
+        for i in range(nv):
+            v[i] = vn[i]
+        for i in range(nth):
+            thr[i] = thr3[2, i]
+        for i in range(nj):
+            tj[i] = tj3[2, i]
+        work[0] = wn
+        # the sensors: z_true = [q, nu = (u, v, r), joint rates], z_f <- z_true + (z_f - z_true) lag
+        c, sn = np.cos(q[2]), np.sin(q[2])
+        for i in range(nq):
+            zf[i] = q[i] + (zf[i] - q[i]) * lag
+        u = c * v[0] + sn * v[1]
+        w = -sn * v[0] + c * v[1]
+        zf[nq] = u + (zf[nq] - u) * lag
+        zf[nq + 1] = w + (zf[nq + 1] - w) * lag
+        for i in range(2, nv):
+            zf[nq + i] = v[i] + (zf[nq + i] - v[i]) * lag
+    if n > 0:
+        # the measurement of the last step: z = z_f + std * noise; q_dot from nu rotated by the measured psi
+        r = row + n - 1
+        for i in range(nq):
+            mq[i] = zf[i] + std[i] * noise[r, i]
+        for i in range(3):
+            mnu[i] = zf[nq + i] + std[nq + i] * noise[r, nq + i]
+        c, sn = np.cos(mq[2]), np.sin(mq[2])
+        mqd[0] = c * mnu[0] - sn * mnu[1]
+        mqd[1] = sn * mnu[0] + c * mnu[1]
+        mqd[2] = mnu[2]
+        for i in range(3, nv):
+            mqd[i] = zf[nq + i] + std[nq + i] * noise[r, nq + i]
+    return n
+
+
+@njit_raw
+def planar_steps(q, v, thr, tj, work, zf, thr_cmd, tj_cmd, noise, row, lag, std, out, fb, ib, wb, h, n, added):
+    """The planar ``Plant``'s hot loop, one compiled call per control period: n RKMK4 steps of the flat model
+    (fb, ib: ``KernelPlant._fb, _ib``; workspace wb) as ``plant_steps``, each checked, with the sensors of a
+    planar root after every step.
+
+    From the state (q, v, thr, tj, work: read only) into ``out`` = [q (nq), v (nv), thrust (N), joint torque
+    (n), work (1), measured q (nq), measured q_dot (nv), measured nu (3)]. Sensors: z_true = [q, nu, joint rates]
+    with nu = (u, v, r) the vehicle's body velocity (world-frame rates v[:2] rotated by -psi = -q[2]); the
+    filtered zf <- z_true + (zf - z_true) lag every step (in place); the measurement of the last step
+    z = zf + std * noise[row + n - 1] (noise: the standard-normal rows of the steps row .. row + n - 1), its world
+    rates nu rotated by the measured psi. Commands saturated here. Returns the number of steps done: fewer than n
+    only if a step went non-finite; ``out`` (if any step was done) and zf hold the last good step."""
+    K, lo, hi, tc, tmax, ttc = _unflatten(fb, ib)
+    W = _work_views(wb, K)
+    mark = 2.0 if added else 1.0
+    if wb[wb.shape[0] - 1] != mark:
+        _prepare(K, W, added)
+        wb[wb.shape[0] - 1] = mark
+    nq, nv, nth, nj = q.shape[0], v.shape[0], thr.shape[0], tj.shape[0]
+    o = 0
+    qo, o = _take(out, o, nq)
+    vo, o = _take(out, o, nv)
+    to, o = _take(out, o, nth)
+    jo, o = _take(out, o, nj)
+    wo, o = _take(out, o, 1)
+    mq, o = _take(out, o, nq)
+    mqd, o = _take(out, o, nv)
+    mnu, o = _take(out, o, 3)
+    for i in range(nq):
+        qo[i] = q[i]
+    for i in range(nv):
+        vo[i] = v[i]
+    for i in range(nth):
+        to[i] = thr[i]
+    for i in range(nj):
+        jo[i] = tj[i]
+    wo[0] = work
+    return _planar_steps_w(qo, vo, to, jo, wo, zf, mq, mqd, mnu, thr_cmd, tj_cmd, noise, row, lag, std, lo, hi, tc,
+                           tmax, ttc, h, n, K, added, W)
+
+
 class KernelPlant:
     """The compiled plant of one RobotModel: state (q, v, thrust, joint torque), ``advance(cmds, n)``.
 
     The packed model (``K``) and the actuator limits are copied into two flat buffers when the plant is built
     (``K``'s arrays are views into them), and the scratch of the RKMK4 steps is allocated and prepared once (again
     if ``added`` changes): ``advance`` is one compiled call of a dozen arguments per control period and allocates
-    nothing. The model is fixed at construction: build a new plant for another model.
+    nothing. After a change of the model in a run: ``update_conditions`` (current, B, disturbance; in place) or
+    ``repack`` (inertias); another structure needs a new plant.
     """
 
-    def __init__(self, model: RobotModel, dt: float = 0.001):
+    def __init__(self, model: RobotModel, dt: float = 0.001, fuse_planar_root: bool = False):
         self.model = model
-        self._fb, self._ib, self.K = _flatten(pack(model), (model.thrust_min, model.thrust_max, model.thrust_tc,
-                                                             model.torque_max, model.torque_tc))
+        self.fuse_planar_root = bool(fuse_planar_root)   # (pack)
+        self._fb, self._ib, self.K = _flatten(pack(model, self.fuse_planar_root),
+                                              (model.thrust_min, model.thrust_max, model.thrust_tc, model.torque_max,
+                                               model.torque_tc))
         self._wb = np.zeros(_work_size(*_dims(self.K)))
         self.dt = float(dt)
         self.added = bool(model.use_added_mass)
@@ -1295,6 +1474,26 @@ class KernelPlant:
                               np.asarray(torque_cmd, float), self._fb, self._ib, self._wb, self.dt, int(n),
                               self.added)
         return self.q, self.v
+
+    def update_conditions(self) -> None:
+        """Take the model's current, B, vehicle_wrench and joint_disturbance into the kernel (``conditions``),
+        in place: for changes in the middle of a run (the workspace does not depend on them). Cheap."""
+        K = self.K
+        current, Bj, wd, jdist = conditions(self.model, K.glob[4] >= 0)
+        K.glob[0:3] = current
+        K.Bj[...] = Bj
+        K.wd[...] = wd
+        K.jdist[...] = jdist
+
+    def repack(self) -> None:
+        """Pack the model again (after a change of its Pinocchio inertias, e.g. a payload): the same arrays'
+        shapes, so the flat buffers are refilled in place; the workspace is prepared again at the next call."""
+        fb, ib, _ = _flatten(pack(self.model, self.fuse_planar_root), (self.model.thrust_min, self.model.thrust_max, self.model.thrust_tc,
+                                                self.model.torque_max, self.model.torque_tc))
+        if fb.shape != self._fb.shape or not np.array_equal(ib, self._ib):
+            raise ValueError('repack: the model changed its structure; build a new KernelPlant')
+        self._fb[...] = fb
+        self._wb[-1] = 0.0   # not prepared
 
 
 def time_control_period(model: RobotModel, backend: str, substeps: int = 5, h: float = 0.001,

@@ -37,6 +37,7 @@ from auvms_sim.model.kernel import FREE, REVOLUTE, Kernel, _integrate, _motion_t
 # ee_R, ee_p: the end-effector frame in its joint's frame; veh_X (6 x 6): joint twist -> vehicle-link twist
 Frames = namedtuple('Frames', 'ee veh ee_R ee_p veh_X')
 
+WORK = 21   # _kinematics' scratch: x, s_lin, s_ang (3 each), the local Jacobian column (6), S_k qd_k (6)
 integrate = _integrate   # q (+) xi, the RKMK4 stages' tangent-space integration (exp6 on the free flyer)
 
 
@@ -63,13 +64,14 @@ def pack_frames(model: RobotModel, K: Kernel | None = None) -> Frames:
 
 
 @njit
-def _forward(q, v, K, R, p, oR, op, V, A, twists):
-    """Placements (R, p child in parent; oR, op in the world) and, if ``twists``, body twists V and bias
-    accelerations A (v_dot = 0) of every entry: Featherstone's forward recursion, as in ``kernel._rnea``."""
+def _forward(q, v, K, R, p, oR, op, V, A, twists, placed, s):
+    """Placements (R, p child in parent; oR, op in the world; R, p, oR already filled at q if ``placed``) and, if
+    ``twists``, body twists V and bias accelerations A (v_dot = 0) of every entry: Featherstone's forward
+    recursion, as in ``kernel._rnea``. s: scratch (6)."""
     bi, bax = K.bi, K.bax
     nb = bi.shape[0]
-    _placements(q, K, R, p, oR)
-    s = np.empty(6)
+    if not placed:
+        _placements(q, K, R, p, oR)
     for k in range(nb):
         par, kind, iv = bi[k, 0], bi[k, 1], bi[k, 3]
         if par < 0:
@@ -127,20 +129,25 @@ def _columns(kind, ax, oRk, c, sl, sa):
 
 
 @njit
-def _kinematics(q, v, K, F, m, level, mu, J, jdv, Jv, R, p, oR, op, V, A):
+def _kinematics(q, v, K, F, m, level, mu, J, jdv, Jv, R, p, oR, op, V, A, placed, work):
     """Into the given arrays: mu (m); from level 1 J (m x nv); at level 2 J_dot v (m) and J_v (6 x nv, if
-    F.veh >= 0). The lower levels skip what M_mu(q) or mu(q) do not need."""
+    F.veh >= 0). The lower levels skip what M_mu(q) or mu(q) do not need. ``placed``: R, p, oR already hold the
+    placements at q (``kernel._eval`` filled them), so they are not computed again. work: scratch (``WORK``
+    long): nothing is allocated here, so that code compiled without reference counting can call it."""
     bi, bax = K.bi, K.bax
     nv = v.shape[0]
-    _forward(q, v, K, R, p, oR, op, V, A, level >= 2)
+    x, sl, sa, loc = work[0:3], work[3:6], work[6:9], work[9:15]
+    _forward(q, v, K, R, p, oR, op, V, A, level >= 2, placed, work[15:21])
     t = F.ee
-    x = np.zeros(3)     # the end effector in the world
+    for i in range(3):   # x: the end effector in the world
+        x[i] = 0.0
     r = F.ee_p
     if t >= 0:
         for i in range(3):
             x[i] = op[t, i] + oR[t, i, 0] * r[0] + oR[t, i, 1] * r[1] + oR[t, i, 2] * r[2]
     else:
-        x[:] = r
+        for i in range(3):
+            x[i] = r[i]
     for i in range(m):
         mu[i] = x[i]
     if level < 1:
@@ -148,7 +155,6 @@ def _kinematics(q, v, K, F, m, level, mu, J, jdv, Jv, R, p, oR, op, V, A):
     for i in range(m):
         for j in range(nv):
             J[i, j] = 0.0
-    sl, sa = np.empty(3), np.empty(3)
     k = t
     while k >= 0:
         ncol = 6 if bi[k, 1] == FREE else 1
@@ -184,7 +190,6 @@ def _kinematics(q, v, K, F, m, level, mu, J, jdv, Jv, R, p, oR, op, V, A):
         for i in range(6):
             for j in range(nv):
                 Jv[i, j] = 0.0
-        loc = np.empty(6)
         k = e
         while k >= 0:
             ncol = 6 if bi[k, 1] == FREE else 1
@@ -211,7 +216,8 @@ def kinematics(q, v, K, F, m, mu, J, jdv, Jv):
     """mu (m), J (m x nv), J_dot v (m) of the end effector and J_v (6 x nv; untouched if there is no vehicle)."""
     nb = K.bi.shape[0]
     _kinematics(q, v, K, F, m, 2, mu, J, jdv, Jv, np.empty((nb, 3, 3)), np.empty((nb, 3)),
-                np.empty((nb, 3, 3)), np.empty((nb, 3)), np.empty((nb, 6)), np.empty((nb, 6)))
+                np.empty((nb, 3, 3)), np.empty((nb, 3)), np.empty((nb, 6)), np.empty((nb, 6)), False,
+                np.empty(WORK))
 
 
 @njit
@@ -223,7 +229,7 @@ def end_effector(q, K, F, m, mu):
         nv = max(nv, K.bi[k, 3] + (6 if K.bi[k, 1] == FREE else 1))
     _kinematics(q, np.zeros(nv), K, F, m, 0, mu, np.empty((m, nv)), np.empty(m), np.empty((6, nv)),
                 np.empty((nb, 3, 3)), np.empty((nb, 3)), np.empty((nb, 3, 3)), np.empty((nb, 3)),
-                np.empty((nb, 6)), np.empty((nb, 6)))
+                np.empty((nb, 6)), np.empty((nb, 6)), False, np.empty(WORK))
 
 
 # --- timing -------------------------------------------------------------------------------------------------

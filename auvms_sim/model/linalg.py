@@ -1,6 +1,6 @@
 """The small dense linear algebra of the compiled kernels (numba): a Cholesky factor and its solves, written out
 because numba's np.linalg needs SciPy's LAPACK, and a 5x5 or 10x10 mass matrix is a dozen lines. One copy for the
-planar closed form (fastdyn), the general kernel and the task-space terms."""
+general kernel and the task-space terms."""
 from __future__ import annotations
 
 import numpy as np

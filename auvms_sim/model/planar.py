@@ -106,6 +106,20 @@ class AUVMSModel:
         self.disturbance = np.array(e.disturbance, float)
         # phi_i = e_i . q: absolute angle of link i.
         self._e = np.array([[0, 0, 1, 1, 0], [0, 0, 1, 1, 1]], float)
+        self._link2 = self.pin_model.getJointId(JOINT_NAMES[1])
+        self._link2_nominal = pin.Inertia(self.pin_model.inertias[self._link2])
+        self.payload = 0.0
+
+    def set_payload(self, mass: float) -> None:
+        """A point mass (kg) held at the end effector, carried by link 2's rigid body (0: none). Exact: the
+        body's mass, first and second moments become those of link 2 + the point mass at its tip. It has no
+        fluid terms (held in the hand, it displaces nothing the model knows of)."""
+        mass = float(mass)
+        if not (np.isfinite(mass) and mass >= 0.0):
+            raise ValueError(f'payload: expected a mass >= 0 kg, got {mass!r}')
+        point = pin.Inertia(mass, np.array([self.link_L[1], 0.0, 0.0]), np.zeros((3, 3)))
+        self.pin_model.inertias[self._link2] = self._link2_nominal + point if mass > 0.0 else self._link2_nominal
+        self.payload = mass
 
     # --- kinematics -----------------------------------------------------------------------------------------
     def relative_rates(self, qd: np.ndarray) -> np.ndarray:

@@ -18,21 +18,32 @@
 * Deterministic: the same parameters and seed give the same trajectory and measurements bit for bit.
   The truth does not depend on the seed (noise never feeds back).
 * Two implementations of one step (``params.simulation.backend``): ``reference`` integrates with
-  ``AUVMSModel`` (Pinocchio CRBA/RNEA + NumPy hydrodynamics, ~0.7 ms a step) and ``fast`` runs the same
-  operations in the compiled kernel ``fastdyn.plant_steps`` (a few µs a step, the default). test_fastdyn checks
-  that the two agree; the reference is the definition.
+  ``AUVMSModel`` (Pinocchio CRBA/RNEA + NumPy hydrodynamics, ~0.7 ms a step), the definition; ``fast`` (the
+  default) runs the same RK4 on the general compiled kernel (``auvms_sim.model.kernel``: Featherstone's RNEA +
+  CRBA with the fluid terms, the kernel of every URDF robot) over the planar robot's description
+  (``description.description_from_planar_params(params.model)``: its rigid body from the parameters,
+  ``planar_urdf``), one compiled call per ``advance`` with the sensors of every step inside it
+  (``kernel.planar_steps``; the noise rows pre-drawn from the same Generator: the reference's noise values). test_plant_backends checks that the two agree term by term (~1e-15), step by step, under
+  ``set_conditions`` and over a closed-loop run. ``model`` is the AUVMSModel in both (kinematics, energy,
+  what the tools read); ``robot`` the general model the fast backend's kernel is packed from.
+* Coordinates: the planar description's root is Pinocchio's composite PX-PY-RZ (not ``JointModelPlanar``), so
+  the kernel's q and v are this plant's q = [x, y, psi, theta1, theta2] and world-frame rates q_dot, element for
+  element: no conversion, checked once when the plant is built (``_kernel_layout``, the one place that knows).
 * A non-finite state after a step is a model bug: ``PlantDivergence`` names the components and the state
   is left at the last good step.
 """
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 
 import numpy as np
 
-from auvms_sim.model import fastdyn
+from auvms_sim.model import dynamics as D
+from auvms_sim.model import kernel as Kn
 from auvms_sim.model.actuators import motors_from_params, thruster_matrix, thrusters_from_params
+from auvms_sim.model.description import description_from_planar_params
 from auvms_sim.model.planar import NQ, AUVMSModel
 from auvms_sim.common.params import PlantParams, plant_params
 from auvms_sim.plant.sensors import Measurement, Sensors, measurement_from_vector, truth_vector
@@ -73,11 +84,16 @@ class Plant:
         self._zero2 = np.zeros(2)
         self._z = np.empty(10)
         self.backend = params.simulation.backend
+        self._B_nominal = self.B.copy()
         if self.backend == 'fast':
-            self._P = fastdyn.pack(self.model)
-            self._thr_decay = np.array(self.thrusters.decay, float)
-            self._mot_decay = np.array(self.motors.decay, float)
-            self._work = np.zeros(1)
+            # The planar robot as a general description, its rigid body from params.model (not a URDF file).
+            self.robot = D.RobotModel(description_from_planar_params(params.model, None, params.thrusters,
+                                                                     params.motors))
+            _kernel_layout(self.robot)
+            self._B6_nominal = self.robot.B.copy()
+            self._kernel = Kn.KernelPlant(self.robot, self.dt, fuse_planar_root=True)   # (kernel.pack)
+            self._fc, self._jc = np.zeros(4), np.zeros(2)  # the commands, as the kernel's one argument type
+            self._noise, self._row = np.empty((0, 10)), 0   # pre-drawn rows of the sensors' stream (_noise_rows)
         self.reset()
         if self.backend == 'fast':
             # Load the compiled kernel now (numba's cache: 0.2-0.6 s once per process), not inside the first
@@ -102,6 +118,7 @@ class Plant:
         self.input_work = 0.0
         self.state = PlantState(0.0, q, qd, self.thrusters.value.copy(), self.motors.value.copy())
         z = self.sensors.reset(truth_vector(q, qd, self._z), seed)
+        self._noise, self._row = np.empty((0, 10)), 0   # re-seeded: nothing pre-drawn
         self.measurement = measurement_from_vector(0.0, z)
         return self.measurement
 
@@ -111,10 +128,11 @@ class Plant:
 
     def advance(self, thruster_cmd, joint_torque_cmd, n_steps: int) -> tuple[Measurement, PlantState]:
         """``n_steps`` steps with the same commands (checked and counted once); identical to n ``step`` calls."""
-        if isinstance(n_steps, bool) or not isinstance(n_steps, (int, np.integer)) or n_steps < 0:
+        if n_steps.__class__ is not int and (isinstance(n_steps, bool) or not isinstance(n_steps, np.integer)) \
+                or n_steps < 0:
             raise ValueError(f'n_steps must be an integer >= 0, got {n_steps!r}')
-        f_cmd = self._command(thruster_cmd, 4, 'thruster command', self._zero4)
-        j_cmd = self._command(joint_torque_cmd, 2, 'joint torque command', self._zero2)
+        f_cmd = check_command(self, thruster_cmd, 4, 'thruster command', self._zero4)
+        j_cmd = check_command(self, joint_torque_cmd, 2, 'joint torque command', self._zero2)
         if self.backend == 'fast':
             self._steps_fast(f_cmd, j_cmd, int(n_steps))  # saturates the commands in the kernel
         else:
@@ -131,33 +149,34 @@ class Plant:
         current: (2, world, m/s); thruster_efficiency: (4,) factor on the force each thruster actually exerts
         (0.5: a thruster degraded to half force; its lag and saturation act on its command as before; the
         state's ``thrust`` stays the motor's output, the force on the hull is efficiency x that);
-        payload: kg, a point mass held at the end effector (0 removes it). The compiled kernel keeps each
-        link's centre of mass mid-link, so the payload is represented on link 2 by its dynamic equivalent
-        about joint 2: mass 2 m_p at mid-link with centroidal inertia + m_p L2^2 / 2 (first and second moments
-        about joint 2 exact; the translational mass over by m_p, ~1 % of the vehicle's). Fast backend only.
+        payload: kg, a point mass held at the end effector (0 removes it), exactly: link 2's rigid body becomes
+        link 2 + the point mass at its tip (``AUVMSModel.set_payload``, ``RobotModel.set_payload``), no fluid
+        terms. Both backends; ``energy`` includes it. ``model`` (the AUVMSModel) always holds the conditions.
         """
+        fast = self.backend == 'fast'
         if disturbance is not None:
             d = np.array(disturbance, float).reshape(5)
             self.model.disturbance[:] = d
-            if self.backend == 'fast':
-                self._P[fastdyn.P_D0:fastdyn.P_D4 + 1] = d
+            if fast:
+                self.robot.vehicle_wrench[:] = (d[0], d[1], 0.0, 0.0, 0.0, d[2])   # body frame, [X Y Z K M N]
+                self.robot.joint_disturbance[self.robot.joint_v] = d[3:]
         if current is not None:
             c = np.array(current, float).reshape(2)
             self.model.current[:] = c
-            if self.backend == 'fast':
-                self._P[fastdyn.P_VCX], self._P[fastdyn.P_VCY] = c
+            if fast:
+                self.robot.current[:2] = c
         if thruster_efficiency is not None:
-            if not hasattr(self, '_B_nominal'):
-                self._B_nominal = self.B.copy()
-            self.B = self._B_nominal * np.array(thruster_efficiency, float).reshape(1, -1)
+            e = np.array(thruster_efficiency, float).reshape(1, -1)
+            self.B = self._B_nominal * e
+            if fast:
+                self.robot.B = self._B6_nominal * e
+        if fast and (disturbance is not None or current is not None or thruster_efficiency is not None):
+            self._kernel.update_conditions()
         if payload is not None:
-            if self.backend != 'fast':
-                raise NotImplementedError('a payload needs the fast backend')
-            if not hasattr(self, '_P_nominal'):
-                self._P_nominal = self._P.copy()
-            P0, mp, L2 = self._P_nominal, float(payload), self._P_nominal[fastdyn.P_L2]
-            self._P[fastdyn.P_M2] = P0[fastdyn.P_M2] + 2.0 * mp
-            self._P[fastdyn.P_I2] = P0[fastdyn.P_I2] + 0.5 * mp * L2 * L2
+            self.model.set_payload(payload)
+            if fast:
+                self.robot.set_payload(payload)
+                self._kernel.repack()
 
     def truth(self) -> Measurement:
         """The true state in the measurement's format (no lag, no noise): for ground-truth topics and tests."""
@@ -222,31 +241,52 @@ class Plant:
         z = self.sensors.update(truth_vector(q, qd, self._z))
         self.measurement = measurement_from_vector(t, z)
 
+    NOISE_ROWS = 1000  # rows of the sensors' noise drawn at a time by the fast backend (one per step)
+
+    def _noise_rows(self, n: int):
+        """(block, row): the next n rows of the sensors' standard-normal stream are block[row:row + n]. Drawn
+        ahead, NOISE_ROWS at a time: the values are those of n draws of 10, one each step, as the reference backend
+        draws them (a Generator's stream does not depend on how it is cut): the same noise on both backends."""
+        row = self._row
+        if row + n > self._noise.shape[0]:
+            fresh = self.sensors.rng.standard_normal((max(n, self.NOISE_ROWS), 10))
+            self._noise = np.concatenate([self._noise[row:], fresh]) if row < self._noise.shape[0] else fresh
+            row = 0
+        self._row = row + n
+        return self._noise, row
+
     def _steps_fast(self, f_cmd: np.ndarray, j_cmd: np.ndarray, n: int, warm_up: bool = False) -> None:
-        """``n`` steps in the compiled kernel: the same operations as ``_step`` (see fastdyn.plant_steps), with
-        the commands not yet saturated. ``warm_up``: call the kernel even for 0 steps (it changes nothing)."""
+        """``n`` steps in the compiled kernel (``kernel.planar_steps``): the operations of ``_step`` on the general
+        kernel's terms, the commands saturated there, the sensors of every step with the same noise rows. The
+        kernel's coordinates are the plant's (``_kernel_layout``). ``warm_up``: call the kernel even for 0 steps
+        (it changes nothing)."""
         if n == 0 and not warm_up:
             return
-        s = self.state
-        y = np.concatenate([s.q, s.qd])
-        thr, mot = self.thrusters.value.copy(), self.motors.value.copy()
-        self._work[0] = self.input_work
-        zf = self.sensors.filtered.copy()
-        noise = self.sensors.rng.standard_normal((n, 10))  # the same stream as n draws of 10
-        z = np.empty(10)
-        done = fastdyn.plant_steps(y, thr, mot, f_cmd, j_cmd, self.thrusters.limit, self.motors.limit,
-                                   self._thr_decay, self._mot_decay, self.dt, n,
-                                   self._P, self.B, zf, self.sensors.lag, self.sensors.std, noise, self._work, z)
+        s, sen, kp, fc, jc = self.state, self.sensors, self._kernel, self._fc, self._jc
+        fc[:] = f_cmd
+        jc[:] = j_cmd
+        row = self._row   # the next n rows of the noise (_noise_rows, inlined: the common case)
+        if row + n > self._noise.shape[0]:
+            noise, row = self._noise_rows(n)
+        else:
+            noise = self._noise
+            self._row = row + n
+        out = np.empty(30)  # fresh: the new state and measurement are views of it, never changed afterwards
+        done = Kn.planar_steps(s.q, s.qd, self.thrusters.value, self.motors.value, self.input_work, sen.filtered,
+                               fc, jc, noise, row, sen.lag, sen.std, out, kp._fb, kp._ib, kp._wb, self.dt, n,
+                               kp.added)
         if done:
-            self._k += done
-            self.thrusters.commit(thr)
-            self.motors.commit(mot)
-            self.input_work = float(self._work[0])
-            self.state = PlantState(self._k * self.dt, y[:5].copy(), y[5:].copy(), thr, mot)
-            self.sensors.filtered = zf
-            self.measurement = measurement_from_vector(self.state.t, z)
+            k = self._k = self._k + done
+            t = k * self.dt
+            thr, mot = out[10:14], out[14:16]
+            self.thrusters.value = thr   # (FirstOrderActuators.commit)
+            self.motors.value = mot
+            self.input_work = float(out[16])
+            self.state = PlantState(t, out[0:5], out[5:10], thr, mot)
+            self.measurement = Measurement(t, out[17:22], out[22:27], out[27:30])
         if done < n:
             # Redo the failing step in the reference to name the non-finite components.
+            self._row = self._noise.shape[0]  # the reference draws from the stream itself
             self._step(self.thrusters.saturate(f_cmd), self.motors.saturate(j_cmd))
             raise PlantDivergence(f'fast kernel diverged at t = {self.state.t:.6f} s but the reference did not')
 
@@ -260,6 +300,24 @@ class Plant:
             f'qd = {s.qd.tolist()}, thrust = {s.thrust.tolist()}, joint_torque = {s.joint_torque.tolist()})')
 
 
+def _kernel_layout(robot: D.RobotModel) -> None:
+    """The one place that relates the plant's coordinates to the kernel's, and checks it: the planar
+    description's root is the composite PX-PY-RZ with identity placements (``description.root_joint``), its
+    configuration q[0:3] = [x, y, psi] and its velocity v[0:3] = [x_dot, y_dot, psi_dot] (the composite's joints
+    move along the world's x, y and about z: world-frame rates, not the body twist of ``JointModelPlanar``), then
+    joint1 and joint2 with q[3], q[4] and v[3], v[4]. So (q, q_dot) of the plant is (q, v) of the kernel, and the
+    sensors' body velocity nu = R(psi)^T q_dot[:2] is computed from it (``kernel.planar_steps``)."""
+    m = robot.pin
+    root = m.joints[1]
+    comps = [c.shortname() for c in root.extract().joints] if root.shortname() == 'JointModelComposite' else []
+    layout = [(m.names[j], m.joints[j].idx_q, m.joints[j].idx_v) for j in range(1, m.njoints)]
+    if (robot.root != 'planar' or comps != ['JointModelPX', 'JointModelPY', 'JointModelRZ']
+            or any(not P.isIdentity() for P in root.extract().jointPlacements) or not m.jointPlacements[1].isIdentity()
+            or layout != [(m.names[1], 0, 0), ('joint1', 3, 3), ('joint2', 4, 4)] or (m.nq, m.nv) != (NQ, NQ)):
+        raise ValueError(f'planar description: unexpected coordinates {layout} (root {comps}); the plant assumes '
+                         'q = [x, y, psi, theta1, theta2] and world-frame rates')
+
+
 def check_command(plant, cmd, n: int, what: str, zeros: np.ndarray) -> np.ndarray:
     """The command as n floats, or ``zeros`` if it is not n finite numbers: then counted in
     ``plant.rejected_commands`` and described in ``plant.last_rejection`` (every plant refuses alike)."""
@@ -270,7 +328,7 @@ def check_command(plant, cmd, n: int, what: str, zeros: np.ndarray) -> np.ndarra
     else:
         if arr.shape != (n,):
             reason = f'{what}: expected {n} values, got shape {arr.shape}'
-        elif not np.isfinite(arr).all():
+        elif not all(map(math.isfinite, arr.tolist())):   # (4x faster than np.isfinite(arr).all() for n small)
             reason = f'{what}: non-finite value in {arr.tolist()}'
         else:
             return arr

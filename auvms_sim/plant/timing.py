@@ -6,15 +6,17 @@ Times, in one run and interleaved (the machine is shared: the ratios within a ru
 over), the best of ``--repeats`` rounds of:
 
 * the general compiled kernel, ``KernelPlant.advance(f, j, 5)``, on the planar robot (auvms.yaml +
-  auvms_planar.urdf) and on the BlueROV2 + arm;
-* the planar robot's hand-derived kernel (auvms_sim.model.fastdyn) through ``Plant.advance(f, j, 5)``: one
-  Python call per control period as well, sensors included; and its compiled steps alone,
-  ``fastdyn.plant_steps(..., 5, ...)`` on the Plant's arrays (no command checks, no noise drawn, no state objects);
+  auvms_planar.urdf; and ``planar-fused``: its root as one entry, ``fuse_planar_root``, as the Plant packs it)
+  and on the BlueROV2 + arm;
+* the planar ``Plant.advance(f, j, 5)`` (its fast backend: the same kernel, ``kernel.planar_steps``): one Python
+  call per control period as well, with the command checks, the sensors of every step and their noise;
 * with ``--before REV``: the kernel of that git revision (``auvms_sim/model/kernel.py`` as it was, imported from
-  a copy in the temporary directory, with its numba cache there), on both robots;
+  a copy in the temporary directory, with its numba cache there), on both robots, and that revision's
+  ``Plant`` (``auvms_sim/plant/plant.py`` as it was; before 2026-12-15 on fastdyn, the planar robot's closed
+  form that this kernel replaced) if it still imports here;
 * unless ``--no-reference``: the reference (Pinocchio + NumPy, ``dynamics.rk4_step``), 5 periods once;
-* and one M(q) + n(q, v) called from Python on the planar robot: ``mass_matrix`` + ``bias_terms`` of each kernel,
-  ``fastdyn.mass_and_bias`` (µs per call pair, 2000 calls a round).
+* and one M(q) + n(q, v) called from Python on the planar robot: ``mass_matrix`` + ``bias_terms`` of each kernel
+  (µs per call pair, 2000 calls a round).
 """
 from __future__ import annotations
 
@@ -61,6 +63,31 @@ def kernel_at(rev: str):
     return module, sha
 
 
+def plant_at(rev: str):
+    """The class ``Plant`` of auvms_sim/plant/plant.py at git revision ``rev`` (imported from a copy in the temp
+    dir, beside today's modules), or None if it does not import here (e.g. a module it needs is gone)."""
+    sha = subprocess.run(['git', '-C', REPO, 'rev-parse', '--short=12', rev], check=True, capture_output=True,
+                         text=True).stdout.strip()
+    src = subprocess.run(['git', '-C', REPO, 'show', f'{sha}:auvms_sim/plant/plant.py'], check=True,
+                         capture_output=True, text=True).stdout
+    folder = os.path.join(tempfile.gettempdir(), f'auvms_plant_{sha}')
+    os.makedirs(folder, exist_ok=True)
+    path = os.path.join(folder, f'plant_{sha}.py')
+    if not os.path.exists(path) or open(path).read() != src:
+        with open(path, 'w') as f:
+            f.write(src)
+    name = f'auvms_plant_{sha}'
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    try:
+        spec.loader.exec_module(module)
+    except ImportError as exc:
+        print(f'(Plant at {sha[:7]} not timed: {exc})')
+        return None
+    return module.Plant
+
+
 def robots():
     pp = plant_params()
     cfg = config_dir()
@@ -85,52 +112,23 @@ def _case(plant, reset, nth, nj, substeps, periods):
 CALLS = 2000
 
 
-def _mass_bias(mod, m, pp=None):
-    """CALLS of M(q) and n(q, v) from Python: mass_matrix + bias_terms of kernel module ``mod`` (fastdyn's
-    mass_and_bias if None) on the planar robot."""
+def _mass_bias(mod, m):
+    """CALLS of M(q) and n(q, v) from Python: mass_matrix + bias_terms of kernel module ``mod`` on the planar
+    robot."""
     q, v = np.array([0.1, 0.2, 0.3, 0.4, -0.5]), np.array([0.1, -0.1, 0.05, 0.2, -0.1])
     M, n = np.empty((5, 5)), np.empty(5)
-    if mod is None:
-        from auvms_sim.model import fastdyn
-        from auvms_sim.model.planar import AUVMSModel
-        P = fastdyn.pack(AUVMSModel(pp.model))
+    K, added = mod.pack(m), bool(m.use_added_mass)
+    mask = mod.T_ALL & ~(mod.T_INPUT | mod.T_DIST) & (mod.T_ALL if added else ~mod.T_ADDED)
+    z4, z2 = np.zeros(4), np.zeros(2)
 
-        def one():
-            fastdyn.mass_and_bias(q, v, P, M, n)
-    else:
-        K, added = mod.pack(m), bool(m.use_added_mass)
-        mask = mod.T_ALL & ~(mod.T_INPUT | mod.T_DIST) & (mod.T_ALL if added else ~mod.T_ADDED)
-        z4, z2 = np.zeros(4), np.zeros(2)
-
-        def one():
-            mod.mass_matrix(q, K, added, M)
-            mod.bias_terms(q, v, K, mask, z4, z2, n)
+    def one():
+        mod.mass_matrix(q, K, added, M)
+        mod.bias_terms(q, v, K, mask, z4, z2, n)
     one()
 
     def run():
         for _ in range(CALLS):
             one()
-    return run
-
-
-def _fastdyn_steps(pp, substeps, periods):
-    """fastdyn.plant_steps alone on the arrays of a Plant (its numba kernel, as Plant._steps_fast calls it)."""
-    from auvms_sim.model import fastdyn
-    from auvms_sim.plant.plant import Plant
-    pl = Plant(pp)
-    rng = np.random.default_rng(0)
-    cmds = [(rng.uniform(-5, 5, 4), rng.uniform(-1, 1, 2)) for _ in range(periods)]
-    y0 = np.concatenate([pl.state.q, pl.state.qd])
-    y, thr, mot, zf = y0.copy(), np.zeros(4), np.zeros(2), pl.sensors.filtered.copy()
-    noise, z, work = np.zeros((substeps, 10)), np.empty(10), np.zeros(1)
-
-    def run():
-        y[:], thr[:], mot[:] = y0, 0.0, 0.0
-        for f, j in cmds:
-            fastdyn.plant_steps(y, thr, mot, f, j, pl.thrusters.limit, pl.motors.limit, pl._thr_decay,
-                                pl._mot_decay, pl.dt, substeps, pl._P, pl.B, zf, pl.sensors.lag, pl.sensors.std,
-                                noise, work, z)
-    run()
     return run
 
 
@@ -140,9 +138,13 @@ def main(substeps: int = 5, before: str | None = None, repeats: int = 7, periods
     from auvms_sim.plant.plant import Plant
     pp, models = robots()
     kernels = [('kernel', Kn)]
+    plants = [('Plant planar', Plant)]
     if before:
         old, sha = kernel_at(before)
         kernels.append((f'kernel@{sha[:7]}', old))
+        old_plant = plant_at(before)
+        if old_plant is not None:
+            plants.append((f'Plant@{sha[:7]} planar', old_plant))
     cases = {}
     for tag, mod in kernels:
         for name, m in models:
@@ -150,13 +152,16 @@ def main(substeps: int = 5, before: str | None = None, repeats: int = 7, periods
             q0, nth, nj = m.neutral(), m.B.shape[1], len(m.joint_v)
             cases[f'{tag} {name}'] = _case(kp, lambda kp=kp, q0=q0, nv=m.nv: kp.reset(q0, np.zeros(nv)), nth, nj,
                                            substeps, periods)
-    fd = Plant(pp)
-    cases['fastdyn planar (Plant)'] = _case(fd, fd.reset, 4, 2, substeps, periods)
-    cases['fastdyn planar (steps)'] = _fastdyn_steps(pp, substeps, periods)
+            if name == 'planar' and mod is Kn:   # the planar root as one entry, as the Plant packs it
+                kf = Kn.KernelPlant(m, 0.001, fuse_planar_root=True)
+                cases[f'{tag} planar-fused'] = _case(kf, lambda kf=kf, q0=q0, nv=m.nv: kf.reset(q0, np.zeros(nv)),
+                                                     nth, nj, substeps, periods)
+    for tag, cls in plants:
+        pl = cls(pp)
+        cases[tag] = _case(pl, pl.reset, 4, 2, substeps, periods)
     calls = {}
     for tag, mod in kernels:
         calls[f'{tag} M + n planar'] = _mass_bias(mod, models[0][1])
-    calls['fastdyn M + n planar'] = _mass_bias(None, models[0][1], pp)
     best = {k: float('inf') for k in list(cases) + list(calls)}
     for _ in range(repeats):
         for k, run in cases.items():
@@ -170,22 +175,24 @@ def main(substeps: int = 5, before: str | None = None, repeats: int = 7, periods
     if reference:
         for name, m in models:
             best[f'reference {name}'] = Kn.time_control_period(m, 'reference', substeps, periods=5, repeats=1)
-    fast, steps = best['fastdyn planar (Plant)'], best['fastdyn planar (steps)']
+    plant = best['Plant planar']
     print(f'µs per control period ({substeps} x RKMK4 at 1 kHz, commands held), best of {repeats} x {periods} '
           f'periods:')
     for k in list(cases) + [k for k in best if k.startswith('reference')]:
         t, extra = best[k], ''
         robot = k.split()[1]
-        if k.startswith('kernel') and robot == 'planar':
-            extra = f'   {t / fast:.2f} x fastdyn Plant, {t / steps:.2f} x fastdyn steps'
+        if k.startswith('kernel') and robot.startswith('planar'):
+            extra = f'   {t / plant:.2f} x Plant'
         if k.startswith('kernel@'):
             extra += f'   {t / best[f"kernel {robot}"]:.1f} x kernel'
+        if k.startswith('Plant@'):
+            extra = f'   Plant / this: {plant / t:.3f}'
         if k.startswith('reference'):
             extra = f'   {t / best[f"kernel {robot}"]:.0f} x kernel'
         print(f'  {k:24s} {t:10.1f}{extra}')
     print(f'µs per M(q) + n(q, v) called from Python (planar), best of {repeats} x {CALLS}:')
     for k in calls:
-        print(f'  {k:28s} {best[k]:6.2f}   {best[k] / best["fastdyn M + n planar"]:.1f} x fastdyn')
+        print(f'  {k:28s} {best[k]:6.2f}')
     b = best['kernel bluerov2']
     print(f'a control period is {substeps * 1000} us: the BlueROV2 kernel runs {substeps * 1000 / b:.0f}x faster '
           f'than real time')

@@ -1,4 +1,5 @@
-"""The task-space law in any dimension (issue 12), beside the planar law of ``auvms_control.law.controller``.
+"""The task-space law in any dimension (issues 12, 15): the one law; ``auvms_control.law.controller`` is its planar
+front end.
 
 Built on the URDF-driven model of ``auvms_sim.model`` (docs/robot_model.md, "The law in any dimension"):
 
@@ -7,7 +8,9 @@ Built on the URDF-driven model of ``auvms_sim.model`` (docs/robot_model.md, "The
   position (2-D on a planar root, 3-D otherwise);
 * ``estimator``: the corrected uncertainty estimator of ``auvms_control.law.estimator`` in m dimensions;
 * ``allocation``: a 6-DOF body wrench to N thrusters with asymmetric limits and a pinned re-solve;
-* ``law``: the paper's four variants (pid, paper_no_estimator, paper, paper_nullspace) on any of these robots;
+* ``law``: the paper's four variants (pid, paper_no_estimator, paper, paper_nullspace) and the benchmark's two
+  (pid_nullspace, smc) on any of these robots, the NumPy reference;
+* ``compiled``: the same update in one numba call over typed NamedTuples (the ``fast`` backend);
 * ``loop``: the offline closed loop on the compiled plant (``python -m auvms_control.tools.general_loop``).
 
 No rclpy here.

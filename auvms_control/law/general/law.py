@@ -1,15 +1,19 @@
 """The paper's task-space law (Londhe et al. 2015, eq. 10-11, corrected estimator) in any dimension.
 
-``auvms_control.law.controller.TaskSpaceController`` written for an m-dimensional task on any robot of
-``auvms_sim.model`` (a planar root with m = 2, or a free-flying vehicle with m = 3), same blocks, same order:
+The one implementation of the law, for an m-dimensional task on any robot of ``auvms_sim.model`` (a planar root
+with m = 2, or a free-flying vehicle with m = 3); ``auvms_control.law.controller.TaskSpaceController`` is its
+planar front end. The blocks, in order:
 
 * comparator: e = mu_d - mu, e_dot, int(e) dt (clamped to +-integral_limit, not grown while saturated);
 * estimator (``estimator.Estimator``): advanced over the held output, then tau_dis_hat = eta + Ko M_mu mu_dot;
 * chi = e_dot + 2 Gamma e + Gamma^2 int(e);
-* law: ``pid``: tau_ct = Kp e + Ki int(e) + Kd e_dot; otherwise
+* law: ``pid``, ``pid_nullspace``: tau_ct = Kp e + Ki int(e) + Kd e_dot; ``smc`` (the benchmark's sliding
+  mode, controller.py's docstring): tau_ct = M_mu (mu_ddot_d + Lambda e_dot + K s + eta sat(s / phi)) + N_mu,
+  s = e_dot + Lambda e; otherwise
   tau_ct = M_mu (mu_ddot_d + 2 Gamma e_dot + Gamma^2 e + Kc chi) - tau_dis_hat + N_mu   (eq. 10; no estimate in
   ``paper_no_estimator``);
-* tau = J^T tau_ct, and with the null-space term (``paper_nullspace``, or ``nullspace: true``)
+* tau = J^T tau_ct, and with the null-space term (``paper_nullspace``, ``pid_nullspace``, ``smc``, or
+  ``nullspace: true``)
   tau += (I - J^T J_bar^T) (M a_0 + n), a_0 = a_ref + K0 dq + D0 (v_ref - v) + I0 int(dq) dt, dq the error
   from the reference configuration q_ref (below) on the tangent space;
 * actuators: the vehicle's generalized force tau[:root] -> body wrench w (the least-norm solution of
@@ -26,7 +30,10 @@ Reference configuration (what the null space holds), so that J q_ref ~ mu_d and 
   in the body frame, dq = [R^T (p_ref - p), log3(R^T R_ref), posture - q_arm], v_ref = [R^T mu_dot_d, 0, 0],
   a_ref = [R^T mu_ddot_d - omega x v_lin, 0, 0] (the body-frame acceleration that gives p_ddot = mu_ddot_d).
 
-No rclpy. The planar cross-check (test_general_law) compares this with ``TaskSpaceController`` output by output.
+Backends: ``fast`` runs an update in one compiled call (``compiled.update``: typed NamedTuples, no allocation,
+~16 µs planar and ~19 µs BlueROV2 per update with the checks around it); ``reference`` runs ``_compute`` below
+(NumPy over the Pinocchio task model), the definition. test_general_law and test_controller compare the two
+output by output over closed loops. No rclpy.
 """
 from __future__ import annotations
 
@@ -41,13 +48,22 @@ from auvms_sim.common.params import ParamError
 from auvms_sim.model import dynamics as D
 from auvms_sim.model.description import RobotDescription
 
+from auvms_control.law.general import compiled as C
 from auvms_control.law.general.allocation import WrenchAllocation
 from auvms_control.law.general.estimator import FORMS, Estimator
-from auvms_control.law.general.task import TaskModel, controller_model
+from auvms_control.law.general.task import MDOT_STEP, TaskModel, controller_model
 
-VARIANTS = ('pid', 'paper_no_estimator', 'paper', 'paper_nullspace')   # controller.PAPER_VARIANTS
+PAPER_VARIANTS = ('pid', 'paper_no_estimator', 'paper', 'paper_nullspace')   # the paper's four
+VARIANTS = PAPER_VARIANTS + ('pid_nullspace', 'smc')                        # + the benchmark's baselines
 ESTIMATOR_VARIANTS = ('paper', 'paper_nullspace')
-GAIN_KEYS = ('gamma', 'kc', 'ko', 'pid_kp', 'pid_ki', 'pid_kd')
+PID_VARIANTS = ('pid', 'pid_nullspace')
+NULLSPACE_VARIANTS = ('paper_nullspace', 'pid_nullspace', 'smc')  # the null-space term whatever ``nullspace`` says
+GAIN_KEYS = ('gamma', 'kc', 'ko', 'pid_kp', 'pid_ki', 'pid_kd', 'smc_lambda', 'smc_k')
+
+
+def law_kind(variant: str) -> int:
+    """compiled.KIND_PID (pid, pid_nullspace), KIND_SMC (smc) or KIND_MODEL (the paper's law, eq. 10)."""
+    return C.KIND_PID if variant in PID_VARIANTS else C.KIND_SMC if variant == 'smc' else C.KIND_MODEL
 
 
 @dataclass
@@ -64,6 +80,10 @@ class LawParams:
     pid_kp: object = 400.0
     pid_ki: object = 400.0
     pid_kd: object = 100.0
+    smc_lambda: object = 2.0          # smc: Lambda of the surface s = e_dot + Lambda e, 1/s
+    smc_k: object = 3.0               # smc: K on s, 1/s
+    smc_eta: float = 0.5              # smc: switching gain, m/s^2 (times M_mu)
+    smc_phi: float = 0.02             # smc: boundary layer of s, m/s
     integral_limit: float = 0.05
     estimator: str = 'corrected'
     estimate_limit: float = 500.0
@@ -84,7 +104,7 @@ class LawParams:
 
     @property
     def uses_nullspace(self) -> bool:
-        return self.nullspace or self.variant == 'paper_nullspace'
+        return self.nullspace or self.variant in NULLSPACE_VARIANTS
 
 
 # The controller section of the issue-12 scenario (config/scenarios/bluerov2_circle.yaml holds the same numbers):
@@ -111,7 +131,8 @@ def law_params(data: dict | None, prefix: str = 'controller.') -> LawParams:
         raise ParamError(prefix + 'variant', f'must be one of {", ".join(VARIANTS)}; got {p.variant!r}')
     if p.estimator not in FORMS:
         raise ParamError(prefix + 'estimator', f'must be one of {", ".join(FORMS)}; got {p.estimator!r}')
-    for k in ('rate', 'model_scale', 'integral_limit', 'estimate_limit', 'nullspace_integral_limit', 'max_gap'):
+    for k in ('rate', 'model_scale', 'integral_limit', 'estimate_limit', 'nullspace_integral_limit', 'max_gap',
+              'smc_phi'):
         v = getattr(p, k)
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not v > 0:
             raise ParamError(prefix + k, f'must be a positive number, got {v!r}')
@@ -204,12 +225,22 @@ class GeneralLaw:
     """``reset(q, seed)`` then ``update(t, q, v, mu_d, mu_dot_d, mu_ddot_d)`` at ``params.rate``.
 
     desc: the robot (the plant's description: its thrusters, limits and geometry); the controller's own model is
-    ``controller_model(desc, params.model_scale)`` unless ``model`` is given.
+    ``controller_model(desc, params.model_scale)`` unless ``model`` is given. backend: ``fast`` (the default) runs
+    the update in one compiled call (``compiled.update``); ``reference`` runs ``_compute`` (NumPy) on the
+    Pinocchio task model, the definition.
+
+    Robustness: a wrongly shaped or non-finite input, or a numerical failure (singular task-space inertia,
+    non-finite output), holds the last output (zeros before the first), leaves the state untouched, and is
+    counted in ``stats`` (``last_reason`` says why).
     """
 
     def __init__(self, params: LawParams, desc: RobotDescription, backend: str = 'fast',
                  model: D.RobotModel | None = None, q0=None, seed: int = 0):
+        if backend not in ('fast', 'reference'):
+            raise ValueError(f"backend must be 'fast' or 'reference', got {backend!r}")
         self.params = p = params
+        self.backend = backend
+        self.fast = backend == 'fast'
         self.model = controller_model(desc, p.model_scale) if model is None else model
         self.task = TaskModel(self.model, backend)
         m, mod = self.task.m, self.model
@@ -223,21 +254,51 @@ class GeneralLaw:
         self.Gamma2 = self.Gamma @ self.Gamma
         self.two_Gamma = 2.0 * self.Gamma
         self.Kc, self.Kp, self.Ki, self.Kd = G['kc'], G['pid_kp'], G['pid_ki'], G['pid_kd']
+        self.Lambda, self.Ks = G['smc_lambda'], G['smc_k']
         self.estimator = Estimator(G['ko'], p.estimator, p.estimate_limit)
         self.K0 = nullspace_vector(p.nullspace_stiffness, mod, 'controller.nullspace_stiffness')
         self.D0 = nullspace_vector(p.nullspace_damping, mod, 'controller.nullspace_damping')
         self.I0 = nullspace_vector(p.nullspace_integral, mod, 'controller.nullspace_integral')
         self.allocation = WrenchAllocation(mod.B, mod.thrust_min, mod.thrust_max, p.allocation_weights)
-        self.max_torque = mod.torque_max
-        self.stats = {'updates': 0, 'held': 0, 'numerical_failure': 0, 'saturated': 0}
+        self.max_torque = np.asarray(mod.torque_max, float)
+        self.input_shapes = [(mod.nq,), (mod.nv,), (m,), (m,), (m,)]   # q, v, mu_d, mu_dot_d, mu_ddot_d
+        self.stats = {'updates': 0, 'held': 0, 'nonfinite_input': 0, 'bad_shape': 0, 'numerical_failure': 0,
+                      'saturated': 0}
+        self.last_reason = None
+        if self.fast:
+            self._pack()
         self.reset(mod.neutral() if q0 is None else q0, seed)
+
+    def _pack(self):
+        """The compiled law's typed arguments (compiled module docstring), built once."""
+        p, mod, m, nv = self.params, self.model, self.m, self.nv
+        a = self.allocation
+        self._act = C.Actuators(C.ROOTS[mod.root], self.root_nv, np.ascontiguousarray(a.B, float), a.lo.copy(),
+                                a.hi.copy(), C.subset_pinvs(a), self.max_torque.copy())
+        c = np.ascontiguousarray
+        self._gains = C.Gains(c(self.two_Gamma), c(self.Gamma2), c(self.Kc), c(self.Kp), c(self.Ki), c(self.Kd),
+                              c(self.estimator.Ko, float), c(self.Lambda), c(self.Ks), self.K0.copy(),
+                              self.D0.copy(), self.I0.copy(), float(p.integral_limit),
+                              float(p.nullspace_integral_limit), float(self.estimator.limit), float(p.smc_eta),
+                              float(p.smc_phi))
+        estimating = p.has_estimator
+        self._opts = C.Options(law_kind(p.variant), estimating, FORMS.index(p.estimator), p.uses_nullspace,
+                               MDOT_STEP if estimating and p.estimator == 'corrected' else 0.0)
+        self._ref = C.Reference(np.zeros(mod.nq), np.zeros(m), np.eye(3), np.zeros(len(mod.joint_v)))
+        self._state, self._next = C.new_state(m, nv), C.new_state(m, nv)
+        self._buf = np.zeros(C.law_scratch_size(*C.dims(self.task.arrays.K, m)))
+        self._shape = (a.n, len(mod.joint_v), m, nv)
+        self._constants = tuple(C.plain(x) for x in (self.task.arrays, self._act, self._gains, self._opts, self._ref))
 
     # --- state -------------------------------------------------------------------------------------------------
     def reset(self, q, seed: int = 0) -> None:
         """Zero the integrators, hold the heading (and, without ``posture``, the arm) of q, draw the initial
-        estimate uniform in +-initial_estimate (the planar law's seeded draw)."""
-        q = np.asarray(q, float)
+        estimate uniform in +-initial_estimate (the planar law's seeded draw). A q of the wrong shape or with a
+        non-finite value holds the neutral configuration's instead."""
         mod, p = self.model, self.params
+        q = np.asarray(q, float)
+        if q.shape != (mod.nq,) or not np.isfinite(q).all():
+            q = mod.neutral()
         self.heading = yaw_of(mod, q)
         first = 7 if mod.root == 'free_flyer' else self.root_nv   # the joints in q
         self.posture = np.array(q[first:] if p.posture is None else p.posture, float)
@@ -246,12 +307,60 @@ class GeneralLaw:
         rng = np.random.default_rng(seed)
         a = p.initial_estimate
         self.estimator.reset(rng.uniform(-a, a, self.m) if p.has_estimator else np.zeros(self.m))
-        self.integral = np.zeros(self.m)
-        self.ns_integral = np.zeros(self.nv)
+        self._integral = np.zeros(self.m)
+        self._ns_integral = np.zeros(self.nv)
         self.t_prev = None
         self.last = None
         self.last_saturated = False
         self._reference_constants()
+        if self.fast:
+            for x in self._state:
+                x[:] = 0.0
+            self._state.eta[:] = self._state.tau_hat[:] = self.estimator.initial
+            self._eta_set = False
+
+    @property
+    def integral(self) -> np.ndarray:
+        """int(mu_d - mu) dt (m, clamped)."""
+        return self._state.integral if self.fast else self._integral
+
+    @property
+    def ns_integral(self) -> np.ndarray:
+        """int(dq) dt of the null-space reference (nv, clamped)."""
+        return self._state.ns_integral if self.fast else self._ns_integral
+
+    def estimator_state(self) -> dict:
+        """initial, eta (None before the first estimate), eta_dot, tau_hat (copies)."""
+        if self.fast:
+            s = self._state
+            return {'initial': self.estimator.initial.copy(), 'eta': s.eta.copy() if self._eta_set else None,
+                    'eta_dot': s.eta_dot.copy(), 'tau_hat': s.tau_hat.copy()}
+        e = self.estimator
+        return {'initial': e.initial.copy(), 'eta': None if e.eta is None else np.array(e.eta, float),
+                'eta_dot': np.array(e.eta_dot, float), 'tau_hat': np.array(e.tau_hat, float)}
+
+    def continue_from(self, old: 'GeneralLaw') -> None:
+        """Carry on ``old``'s run with this law's parameters (a parameter change at run time): time, heading,
+        integrators, last output, counters and, when both have one, the estimator state."""
+        self.heading = old.heading
+        self._reference_constants()
+        for attr in ('t_prev', 'last', 'last_saturated', 'stats', 'last_reason'):
+            setattr(self, attr, getattr(old, attr))
+        integral, ns_integral = old.integral.copy(), old.ns_integral.copy()
+        est = old.estimator_state() if self.params.has_estimator and old.params.has_estimator else None
+        if self.fast:
+            s = self._state
+            s.integral[:], s.ns_integral[:] = integral, ns_integral
+            if est is not None:
+                self.estimator.initial = est['initial']
+                s.eta[:] = est['initial'] if est['eta'] is None else est['eta']
+                s.eta_dot[:], s.tau_hat[:] = est['eta_dot'], est['tau_hat']
+                self._eta_set = est['eta'] is not None
+        else:
+            self._integral, self._ns_integral = integral, ns_integral
+            if est is not None:
+                e = self.estimator
+                e.initial, e.eta, e.eta_dot, e.tau_hat = est['initial'], est['eta'], est['eta_dot'], est['tau_hat']
 
     def _reference_constants(self):
         mod = self.model
@@ -269,6 +378,16 @@ class GeneralLaw:
         else:
             self._ref_q = q0
             self._ref_q[:] = self.posture
+        if self.fast:
+            r = self._ref
+            r.posture[:] = self.posture
+            if mod.root == 'free_flyer':
+                r.offset[:] = self._R_ref @ self._r_b
+                r.R_ref[:] = self._R_ref
+            else:
+                r.q_ref[:] = self._ref_q
+                if mod.root == 'planar':
+                    r.offset[:] = self._ref_offset
 
     def reference_error(self, q, v, mu_d, mud_d, mudd_d):
         """(dq, v_ref, a_ref): the null-space reference on the tangent space (module docstring)."""
@@ -296,31 +415,73 @@ class GeneralLaw:
 
     # --- the law -----------------------------------------------------------------------------------------------
     def update(self, t, q, v, mu_d, mud_d, mudd_d) -> LawOutput:
+        """One control step at time t from the measured q, v and the desired mu_d, mu_dot_d, mu_ddot_d."""
         self.stats['updates'] += 1
+        try:
+            t = float(t)
+            arrays = [np.ascontiguousarray(x, float) for x in (q, v, mu_d, mud_d, mudd_d)]
+        except (TypeError, ValueError):
+            return self._hold('bad_shape', 'inputs are not numbers')
+        shapes = [a.shape for a in arrays]
+        if shapes != self.input_shapes:
+            return self._hold('bad_shape', f'input shapes {shapes}, expected {self.input_shapes}')
+        if not math.isfinite(t):
+            return self._hold('nonfinite_input', 'non-finite input')
+        dt = 0.0 if self.t_prev is None else min(max(t - self.t_prev, 0.0), self.params.max_gap)
+        if self.fast:
+            return self._update_fast(t, dt, arrays)
+        if not np.isfinite(np.concatenate(arrays)).all():
+            return self._hold('nonfinite_input', 'non-finite input')
         est = self.estimator
         saved = (est.eta, est.eta_dot, est.tau_hat)
         try:
             with np.errstate(over='raise', invalid='raise', divide='raise'):
-                out, commit = self._compute(float(t), *(np.asarray(x, float) for x in (q, v, mu_d, mud_d, mudd_d)))
-            if not np.isfinite(np.concatenate([out.thrusters, out.joint_torques, out.tau_ct])).all():
+                out, commit = self._compute(t, dt, *arrays)
+            if not np.isfinite(np.concatenate([out.thrusters, out.joint_torques, out.body_wrench, out.tau_ct,
+                                               out.tau_dis_hat])).all():
                 raise FloatingPointError('non-finite output')
-        except (np.linalg.LinAlgError, FloatingPointError, ValueError):
+        except (np.linalg.LinAlgError, FloatingPointError, ValueError) as exc:
             est.eta, est.eta_dot, est.tau_hat = saved
-            self.stats['numerical_failure'] += 1
-            self.stats['held'] += 1
-            if self.last is None:
-                z = np.zeros
-                return LawOutput(z(self.allocation.n), z(len(self.max_torque)), z(6), z(6), z(self.nv),
-                                 z(self.nv), z(self.m), z(self.m), z(self.m), z(self.m), z(self.m), False, True)
-            return dataclasses.replace(self.last, held=True)
+            return self._hold('numerical_failure', f'{type(exc).__name__}: {exc}')
         commit()
         self.stats['saturated'] += bool(out.saturated)
         self.last = out
         return out
 
-    def _compute(self, t, q, v, mu_d, mud_d, mudd_d):
+    def _update_fast(self, t, dt, arrays):
+        out = C.new_output(*self._shape)
+        try:
+            code = C.call((*arrays, float(dt), self._eta_set, self.last_saturated), *self._constants,
+                          tuple(self._state), tuple(self._next), tuple(out), self._buf)
+        except ValueError as exc:
+            return self._hold('numerical_failure', f'ValueError: {exc}')
+        if code < 0:
+            if code == C.BAD_INPUT:
+                return self._hold('nonfinite_input', 'non-finite input')
+            return self._hold('numerical_failure', 'FloatingPointError: non-finite output')
+        self._state, self._next = self._next, self._state     # commit
+        self._eta_set = self._eta_set or self._opts.estimator
+        self.t_prev = t
+        self.last_saturated = sat = code == 1
+        self.stats['saturated'] += sat
+        self.last = o = LawOutput(*out, saturated=sat)
+        return o
+
+    def _hold(self, counter: str, reason: str) -> LawOutput:
+        self.stats[counter] += 1
+        self.stats['held'] += 1
+        self.last_reason = reason
+        if self.last is None:
+            z = np.zeros
+            return LawOutput(z(self.allocation.n), z(len(self.max_torque)), z(6), z(6), z(self.nv), z(self.nv),
+                             z(self.m), z(self.m), z(self.m), z(self.m), z(self.m), False, True)
+        return dataclasses.replace(self.last, held=True)
+
+    def _compute(self, t, dt, q, v, mu_d, mud_d, mudd_d):
+        """The law in NumPy (the definition; ``compiled.update`` runs the same operations): the output and a
+        function that commits the integrals and the time (the estimator is advanced here; ``update`` restores
+        it if the output is refused)."""
         p = self.params
-        dt = 0.0 if self.t_prev is None else min(max(t - self.t_prev, 0.0), p.max_gap)
         tm = self.task.evaluate(q, v)
         mu, mu_dot, M_mu, J, J_bar = tm['mu'], tm['mu_dot'], tm['M_mu'], tm['J'], tm['J_bar']
 
@@ -328,8 +489,8 @@ class GeneralLaw:
         e_dot = mud_d - mu_dot
         step = dt * e
         if self.last_saturated:
-            step = np.where(step * self.integral > 0, 0.0, step)
-        integral = _clamp(self.integral + step, p.integral_limit)
+            step = np.where(step * self._integral > 0, 0.0, step)
+        integral = _clamp(self._integral + step, p.integral_limit)
 
         est = self.estimator
         est.advance(dt)
@@ -337,8 +498,14 @@ class GeneralLaw:
         tau_hat = est.estimate(M_mu, mu_dot) if use_est else np.zeros(self.m)
 
         chi = e_dot + self.two_Gamma @ e + self.Gamma2 @ integral
-        if p.variant == 'pid':
+        kind = law_kind(p.variant)
+        if kind == C.KIND_PID:
             tau_ct = self.Kp @ e + self.Ki @ integral + self.Kd @ e_dot
+        elif kind == C.KIND_SMC:
+            # s = e_dot + Lambda e; tau_ct = M_mu (mu_ddot_d + Lambda e_dot + K s + eta sat(s / phi)) + N_mu
+            s_surf = e_dot + self.Lambda @ e
+            a = mudd_d + self.Lambda @ e_dot + self.Ks @ s_surf + p.smc_eta * np.clip(s_surf / p.smc_phi, -1.0, 1.0)
+            tau_ct = M_mu @ a + tm['N_mu']
         else:
             mudd_r = mudd_d + self.two_Gamma @ e_dot + self.Gamma2 @ e
             tau_ct = M_mu @ (mudd_r + self.Kc @ chi) - tau_hat + tm['N_mu']
@@ -349,8 +516,8 @@ class GeneralLaw:
             dq, v_ref, a_ref = self.reference_error(q, v, mu_d, mud_d, mudd_d)
             ns_step = dt * dq
             if self.last_saturated:
-                ns_step = np.where(ns_step * self.ns_integral > 0, 0.0, ns_step)
-            ns_integral = _clamp(self.ns_integral + ns_step, p.nullspace_integral_limit)
+                ns_step = np.where(ns_step * self._ns_integral > 0, 0.0, ns_step)
+            ns_integral = _clamp(self._ns_integral + ns_step, p.nullspace_integral_limit)
             a_0 = self.K0 * dq - self.D0 * v + self.I0 * ns_integral
             a_0 += a_ref + self.D0 * v_ref
             tau_0 = tm['M'] @ a_0 + tm['n']
@@ -367,10 +534,7 @@ class GeneralLaw:
             wrench, f, sat_f, applied = np.zeros(6), np.zeros(0), False, np.zeros(6)
         tj = _clamp(tau[r:], self.max_torque)
         sat = bool(sat_f or (np.abs(tau[r:]) > self.max_torque).any())
-        tau_applied = np.zeros(self.nv)
-        if r:
-            tau_applied += Jv.T @ applied
-        tau_applied[mod.joint_v] += tj
+        tau_applied = generalized_force(Jv, applied, tj, mod.joint_v, self.nv)
         tau_ct_applied = J_bar.T @ tau_applied
         if use_est:
             est.update_rate(tau_ct_applied, tm['N_mu'], tm['Mdot'] @ mu_dot, chi)
@@ -380,12 +544,20 @@ class GeneralLaw:
                         tau_dis_hat=tau_hat.copy(), error=e, mu=mu, saturated=sat)
 
         def commit():
-            self.integral = integral
+            self._integral = integral
             if ns_integral is not None:
-                self.ns_integral = ns_integral
+                self._ns_integral = ns_integral
             self.t_prev = t
             self.last_saturated = sat
         return out, commit
+
+
+def generalized_force(Jv, wrench, joint_torques, joint_v, nv: int) -> np.ndarray:
+    """tau = J_v^T w + tau_j (nv): the generalized force of a body wrench w (6, vehicle body frame; J_v None on
+    a fixed base) and joint torques; the law's tau_applied, the tools' tau_cmd."""
+    tau = np.zeros(nv) if Jv is None else Jv.T @ np.asarray(wrench, float)
+    tau[joint_v] += joint_torques
+    return tau
 
 
 # --- the planar robot, for the cross-check -------------------------------------------------------------------
@@ -399,6 +571,7 @@ def planar_law(cp, pp, urdf: str, backend: str = 'reference') -> GeneralLaw:
     desc = description_from_planar_params(pp.model, urdf, pp.thrusters, pp.motors)
     lp = LawParams(variant=cp.variant, rate=cp.rate, model_scale=cp.model_scale,
                    **{k: cp.gain(k) for k in GAIN_KEYS},
+                   smc_eta=cp.smc_eta, smc_phi=cp.smc_phi,
                    integral_limit=cp.integral_limit, estimator=cp.estimator, estimate_limit=cp.estimate_limit,
                    initial_estimate=cp.initial_estimate, nullspace=cp.nullspace, posture=list(cp.posture),
                    nullspace_stiffness=list(cp.nullspace_stiffness), nullspace_damping=list(cp.nullspace_damping),

@@ -1,4 +1,4 @@
-"""The controller's model of any vehicle-manipulator and its task-space terms (the general ``task_model``).
+"""The controller's model of any vehicle-manipulator and its task-space terms.
 
 The model is an ``auvms_sim.model.dynamics.RobotModel`` built from the same URDF + YAML as the plant with
 ``controller_model(desc, factor)``: every inertial and hydrodynamic parameter times ``factor`` (the paper's 80 %),
@@ -19,16 +19,17 @@ its body twist) and J_dot v the classical drift acceleration (``dynamics.end_eff
     M_mu = (J M^-1 J^T)^-1,   N_mu = M_mu (J M^-1 n - J_dot v),   J_bar = M^-1 J^T M_mu,
     dM_mu/dt = [M_mu(q (+) h v) - M_mu(q (+) -h v)] / 2h                (q (+) xi = pinocchio.integrate)
 
-n = C v + D v + g + tau_f of the model (no inputs, no disturbance). These are the planar ``task_model``'s
-formulas operation for operation, so on the planar robot the two agree to rounding (test_general_law).
+n = C v + D v + g + tau_f of the model (no inputs, no disturbance). On the planar robot these are the planar
+model's terms to rounding (test_general_law).
 
 Backends: ``reference`` is Pinocchio + NumPy (``dynamics``, ``pinocchio.integrate``), the definition. ``fast`` is
-one compiled call (``_task_terms``): M and n from the kernel (``auvms_sim.model.kernel``), mu, J, J_dot v, J_v
-and q (+) xi from ``auvms_sim.model.kinematics``, and the algebra above written out (a Cholesky factor of M, a
-pivoted m x m inverse). test_kinematics_kernel checks the two backends against each other.
+one compiled call (``compiled.task_terms``, the same code the compiled law runs): M and n from one evaluation of
+the kernel (``auvms_sim.model.kernel``), mu, J, J_dot v, J_v and q (+) xi from ``auvms_sim.model.kinematics``,
+and the algebra above written out (a Cholesky factor of M, a pivoted m x m inverse). test_kinematics_kernel
+checks the two backends against each other.
 
-``python -m auvms_control.law.general.task``: µs per ``GeneralLaw.update`` on both robots, the fast backend with
-its kinematics compiled and from Pinocchio (before ``kinematics.py``), and the planar compiled law.
+``python -m auvms_control.law.general.task``: µs per ``GeneralLaw.update`` on both robots, compiled and
+reference, per ``TaskModel.evaluate``, and per ``TaskSpaceController.update`` (the planar front end).
 """
 from __future__ import annotations
 
@@ -42,10 +43,10 @@ from auvms_sim.model import dynamics as D
 from auvms_sim.model import kernel as Kn
 from auvms_sim.model import kinematics as Kin
 from auvms_sim.model.description import RobotDescription
-from auvms_sim.model.linalg import cholesky_factor, factor_solve
 
-MDOT_STEP = 1e-4  # s: q (+) +-h v, as the planar task model
-N_MASK = Kn.T_RIGID | Kn.T_ADDED | Kn.T_DAMP | Kn.T_RESTORE | Kn.T_FRICTION  # n(q, v): no input, no disturbance
+from auvms_control.law.general import compiled as C
+from auvms_control.law.general.compiled import MDOT_STEP, N_MASK  # noqa: F401 (this module's names for them)
+
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
 
@@ -83,9 +84,8 @@ def controller_model(desc: RobotDescription, factor: float = 0.8) -> D.RobotMode
 class TaskModel:
     """``evaluate(q, v)`` -> dict(M, n, mu, J, jdqd, mu_dot, M_mu, N_mu, J_bar, Mdot, Jv) of one RobotModel.
 
-    ``compiled`` (True on the fast backend): evaluate, kinematics, end_effector and integrate in numba. Set it to
-    False for the fast backend as it was before ``auvms_sim.model.kinematics`` (kernel M and n, the kinematics
-    from Pinocchio), which the timing in ``main`` compares against.
+    ``fast``: one compiled call (``compiled.task_terms``, the compiled law's own task terms) over ``arrays``
+    (``compiled.TaskModelArrays``), and the kinematics methods compiled; ``reference``: Pinocchio + NumPy.
     """
 
     def __init__(self, model: D.RobotModel, backend: str = 'fast'):
@@ -98,32 +98,31 @@ class TaskModel:
         self.nv = model.nv
         self.root_nv = model.root_nv
         if self.fast:
-            self.K = Kn.pack(model)
-            self.F = Kin.pack_frames(model, self.K)
-            self.added = bool(model.use_added_mass)
-            self.mask = N_MASK if self.added else N_MASK & ~Kn.T_ADDED
-            self._no_thrust = np.zeros(model.B.shape[1])
-            self._no_torque = np.zeros(len(model.joint_v))
+            self.arrays = C.task_model_arrays(model, self.m)
+            self._plain = C.plain(self.arrays)     # what the compiled entry points take (compiled.call)
+            self.K, self.F = self.arrays.K, self.arrays.F
+            self._buf = np.zeros(C.task_scratch_size(*C.dims(self.K, self.m)))
 
     # --- the model's terms -------------------------------------------------------------------------------------
     def mass_matrix(self, q) -> np.ndarray:
         if self.fast:
             M = np.empty((self.nv, self.nv))
-            Kn.mass_matrix(q, self.K, self.added, M)
+            Kn.mass_matrix(np.ascontiguousarray(q, float), self.K, self.arrays.added, M)
             return M
         return D.mass_matrix(self.model, self.data, q)
 
     def mass_bias(self, q, v):
         if self.fast:
-            n = np.empty(self.nv)
-            Kn.bias_terms(q, v, self.K, self.mask, self._no_thrust, self._no_torque, n)
-            return self.mass_matrix(q), n
+            M, n = np.empty((self.nv, self.nv)), np.empty(self.nv)
+            C.mass_bias_call(np.ascontiguousarray(q, float), np.ascontiguousarray(v, float), self._plain, self._buf,
+                             M, n)
+            return M, n
         return D.mass_matrix(self.model, self.data, q), D.bias(self.model, self.data, q, v)
 
     def kinematics(self, q, v):
         """(mu, J, J_dot v, J_v): the task (first m components) and the vehicle Jacobian (6 x nv; None if fixed)."""
         k = self.m
-        if self.compiled:
+        if self.fast:
             q, v = np.ascontiguousarray(q, float), np.ascontiguousarray(v, float)
             mu, J, jdv, Jv = np.empty(k), np.empty((k, self.nv)), np.empty(k), np.empty((6, self.nv))
             Kin.kinematics(q, v, self.K, self.F, k, mu, J, jdv, Jv)
@@ -134,14 +133,14 @@ class TaskModel:
         return mu[:k].copy(), J[:k].copy(), jdv[:k].copy(), Jv
 
     def end_effector(self, q) -> np.ndarray:
-        if self.compiled:
+        if self.fast:
             mu = np.empty(self.m)
             Kin.end_effector(np.ascontiguousarray(q, float), self.K, self.F, self.m, mu)
             return mu
         return D.end_effector(self.model, self.data, q)[:self.m].copy()
 
     def integrate(self, q, xi) -> np.ndarray:
-        if self.compiled:
+        if self.fast:
             out = np.empty(self.model.nq)
             Kin.integrate(np.ascontiguousarray(q, float), np.ascontiguousarray(xi, float), self.K, out)
             return out
@@ -156,14 +155,10 @@ class TaskModel:
     def evaluate(self, q, v, with_mdot: bool = True) -> dict:
         q = np.ascontiguousarray(q, float)
         v = np.ascontiguousarray(v, float)
-        if self.compiled:
-            nv, m = self.nv, self.m
-            o = dict(M=np.empty((nv, nv)), n=np.empty(nv), mu=np.empty(m), J=np.empty((m, nv)), jdqd=np.empty(m),
-                     M_mu=np.empty((m, m)), N_mu=np.empty(m), J_bar=np.empty((nv, m)), Mdot=np.zeros((m, m)),
-                     Jv=np.empty((6, nv)), mu_dot=np.empty(m))
-            _task_terms(q, v, self.K, self.F, m, self.mask, self.added, MDOT_STEP if with_mdot else 0.0,
-                        self._no_thrust, self._no_torque, o['M'], o['n'], o['mu'], o['J'], o['jdqd'], o['M_mu'],
-                        o['N_mu'], o['J_bar'], o['Mdot'], o['Jv'], o['mu_dot'])
+        if self.fast:
+            T = C.new_terms(self.m, self.nv)
+            C.evaluate_call(q, v, self._plain, MDOT_STEP if with_mdot else 0.0, tuple(T), self._buf)
+            o = T._asdict()
             if self.model.root == 'fixed':
                 o['Jv'] = None
             return o
@@ -181,116 +176,6 @@ class TaskModel:
                     Mdot=Mdot, Jv=Jv, mu_dot=J @ v)
 
 
-# --- the compiled path (loops written out: numba's np.linalg needs SciPy's LAPACK, which is not a dependency) ----
-
-@Kn.njit
-def _inverse(A, out):
-    """out = A^-1 (m x m) by Gauss-Jordan with partial pivoting; ValueError if singular (as LinAlgError)."""
-    m = A.shape[0]
-    W = A.copy()
-    for i in range(m):
-        for j in range(m):
-            out[i, j] = 1.0 if i == j else 0.0
-    for c in range(m):
-        r = c
-        for i in range(c + 1, m):
-            if abs(W[i, c]) > abs(W[r, c]):
-                r = i
-        piv = W[r, c]
-        if not abs(piv) > 0.0:   # also NaN
-            raise ValueError('task-space inertia is singular (the arm is at a singular posture)')
-        if r != c:
-            for j in range(m):
-                W[c, j], W[r, j] = W[r, j], W[c, j]
-                out[c, j], out[r, j] = out[r, j], out[c, j]
-        for j in range(m):
-            W[c, j] /= piv
-            out[c, j] /= piv
-        for i in range(m):
-            if i != c:
-                f = W[i, c]
-                if f != 0.0:
-                    for j in range(m):
-                        W[i, j] -= f * W[c, j]
-                        out[i, j] -= f * out[c, j]
-
-
-@Kn.njit
-def _inertia_of(M, J, L, X, M_mu):
-    """X = M^-1 J^T (one Cholesky factor L of M, m solves), M_mu = (J X)^-1, not symmetrized."""
-    m, nv = J.shape
-    L[:, :] = M
-    cholesky_factor(L)
-    col = np.empty(nv)
-    for c in range(m):
-        col[:] = J[c]
-        factor_solve(L, col)
-        X[:, c] = col
-    A = np.empty((m, m))
-    for r in range(m):
-        for c in range(m):
-            s = 0.0
-            for i in range(nv):
-                s += J[r, i] * X[i, c]
-            A[r, c] = s
-    _inverse(A, M_mu)
-
-
-@Kn.njit
-def _task_terms(q, v, K, F, m, mask, added, h, thrust, tau_j, M, n, mu, J, jdqd, M_mu, N_mu, J_bar, Mdot, Jv,
-                mu_dot):
-    """TaskModel.evaluate in one call (h = 0: no dM_mu/dt); the module docstring's formulas."""
-    nv, nq, nb = v.shape[0], q.shape[0], K.bi.shape[0]
-    Kn.bias_terms(q, v, K, mask, thrust, tau_j, n)
-    Kn.mass_matrix(q, K, added, M)
-    R, p, oR = np.empty((nb, 3, 3)), np.empty((nb, 3)), np.empty((nb, 3, 3))
-    op, V, A = np.empty((nb, 3)), np.empty((nb, 6)), np.empty((nb, 6))
-    Kin._kinematics(q, v, K, F, m, 2, mu, J, jdqd, Jv, R, p, oR, op, V, A)
-    X, L = np.empty((nv, m)), np.empty((nv, nv))
-    W = np.empty((m, m))
-    _inertia_of(M, J, L, X, W)
-    for r in range(m):
-        for c in range(m):
-            M_mu[r, c] = 0.5 * (W[r, c] + W[c, r])
-    y = np.empty(m)             # X^T n - J_dot v
-    for c in range(m):
-        s = 0.0
-        for i in range(nv):
-            s += X[i, c] * n[i]
-        y[c] = s - jdqd[c]
-    for r in range(m):
-        s = 0.0
-        for c in range(m):
-            s += M_mu[r, c] * y[c]
-        N_mu[r] = s
-        s = 0.0
-        for i in range(nv):
-            s += J[r, i] * v[i]
-        mu_dot[r] = s
-    for i in range(nv):
-        for c in range(m):
-            s = 0.0
-            for k in range(m):
-                s += X[i, k] * M_mu[k, c]
-            J_bar[i, c] = s
-    if h > 0.0:
-        # dM_mu/dt = [M_mu(q (+) h v) - M_mu(q (+) -h v)] / 2h, M at rest and J only (level 1)
-        xi, qs = np.empty(nv), np.empty(nq)
-        Ms, Js, zero = np.empty((nv, nv)), np.empty((m, nv)), np.zeros(nv)
-        mus, dum, Jvs = np.empty(m), np.empty(m), np.empty((6, nv))
-        Wp, Wm = np.empty((m, m)), np.empty((m, m))
-        for sgn in (1.0, -1.0):
-            for i in range(nv):
-                xi[i] = sgn * h * v[i]
-            Kin.integrate(q, xi, K, qs)
-            Kn.mass_matrix(qs, K, added, Ms)
-            Kin._kinematics(qs, zero, K, F, m, 1, mus, Js, dum, Jvs, R, p, oR, op, V, A)
-            _inertia_of(Ms, Js, L, X, Wp if sgn > 0 else Wm)
-        for r in range(m):
-            for c in range(m):
-                Mdot[r, c] = (Wp[r, c] - Wm[r, c]) / (2.0 * h)
-
-
 # --- timing ----------------------------------------------------------------------------------------------------
 
 def _timed(calls, repeats: int) -> list:
@@ -306,18 +191,19 @@ def _timed(calls, repeats: int) -> list:
     return best
 
 
-def time_update(law, q0, n: int = 200, repeats: int = 20, seed: int = 0, planar=None) -> dict:
-    """µs per ``law.update`` (and per ``law.task.evaluate``) over n states around q0 (q0 (+) N(0, 0.05), v ~
-    N(0, 0.1), mu_d 1 cm off), each pass from ``reset(q0)`` so that every pass does the same work: the fast
-    backend with the kinematics compiled ('after') and from Pinocchio ('before'); ``planar``, a
-    ``TaskSpaceController`` on the same states, gives 'planar_compiled'."""
-    model, task = law.model, law.task
+def time_update(laws: dict, q0, n: int = 200, repeats: int = 20, seed: int = 0, reference_repeats: int = 3) -> dict:
+    """µs per ``update`` of each law in ``laws`` ({name: law}, all on one robot), and per ``task.evaluate`` of the
+    first, over n states around q0 (q0 (+) N(0, 0.05), v ~ N(0, 0.1), mu_d 1 cm off), each pass from
+    ``reset(q0)`` so that every pass does the same work. A law whose name starts with 'reference' gets
+    ``reference_repeats`` passes (it is ~100x slower)."""
+    first = next(iter(laws.values()))
+    model, task, m = first.model, first.task, first.task.m
     rng = np.random.default_rng(seed)
     qs = [pin.integrate(model.pin, q0, rng.normal(0.0, 0.05, model.nv)) for _ in range(n)]
     vs = [rng.normal(0.0, 0.1, model.nv) for _ in range(n)]
     mu0 = task.end_effector(q0)
-    mus = [mu0 + rng.normal(0.0, 0.01, law.m) for _ in range(n)]
-    z = np.zeros(law.m)
+    mus = [mu0 + rng.normal(0.0, 0.01, m) for _ in range(n)]
+    z = np.zeros(m)
 
     def updates(ctrl):
         def run():
@@ -331,31 +217,28 @@ def time_update(law, q0, n: int = 200, repeats: int = 20, seed: int = 0, planar=
             task.evaluate(q, v)
         return n
 
-    def setup(ctrl, compiled):
-        def run():
-            task.compiled = compiled
-            ctrl.reset(q0, 1)
-        return run
+    def setup(ctrl):
+        return lambda: ctrl.reset(q0, 1)
 
-    calls = [(setup(law, True), updates(law)), (setup(law, False), updates(law)),
-             (setup(law, True), evaluations), (setup(law, False), evaluations)]
-    if planar is not None:
-        calls.append((setup(planar, True), updates(planar)))
-    for s, f in calls:                    # compile / load the caches
-        s()
+    fast = {k: v for k, v in laws.items() if not k.startswith('reference')}
+    slow = {k: v for k, v in laws.items() if k.startswith('reference')}
+    calls = [(setup(c), updates(c)) for c in fast.values()] + [(lambda: None, evaluations)]
+    for s_, f in calls:                    # compile / load the caches
+        s_()
         f()
     t = _timed(calls, repeats)
-    task.compiled = True
-    law.reset(q0, 1)
-    out = dict(update_after=t[0], update_before=t[1], evaluate_after=t[2], evaluate_before=t[3])
-    if planar is not None:
-        out['planar_compiled'] = t[4]
+    out = dict(zip(list(fast) + ['evaluate'], t))
+    if slow:
+        out.update(zip(slow, _timed([(setup(c), updates(c)) for c in slow.values()], reference_repeats)))
+    for c in laws.values():
+        c.reset(q0, 1)
     return out
 
 
 def main(argv=None) -> int:
     """``python -m auvms_control.law.general.task [--states N] [--repeats R]``: the table of docs/robot_model.md
-    ("Speed"): µs per GeneralLaw.update on both robots, fast backend before/after, and the planar compiled law."""
+    ("Speed"): µs per GeneralLaw.update on both robots, compiled and reference, per TaskModel.evaluate (compiled),
+    and per TaskSpaceController.update (the planar front end over the compiled law)."""
     import argparse
     import os
 
@@ -373,10 +256,10 @@ def main(argv=None) -> int:
     cfg = config_dir()
     pp, cp = plant_params(), controller_params()
     q0 = np.array(pp.initial.q, float)
-    planar = planar_law(cp, pp, os.path.join(cfg, 'auvms_planar.urdf'), 'fast')
-    compiled = TaskSpaceController(cp, pp, backend='fast')
-    compiled.reset(q0, pp.simulation.seed)
-    rows = [('planar (nv 5)', cp.variant, time_update(planar, q0, a.states, a.repeats, planar=compiled))]
+    urdf = os.path.join(cfg, 'auvms_planar.urdf')
+    planar = {'compiled': planar_law(cp, pp, urdf, 'fast'), 'front end': TaskSpaceController(cp, pp, 'fast'),
+              'reference': planar_law(cp, pp, urdf, 'reference')}
+    rows = [('planar (nv 5)', cp.variant, time_update(planar, q0, a.states, a.repeats))]
     with open(os.path.join(cfg, 'scenarios', 'bluerov2_circle.yaml'), encoding='utf-8') as fh:
         scn = yaml.safe_load(fh)
     lp = law_params(scn['controller'])
@@ -387,17 +270,17 @@ def main(argv=None) -> int:
     q0[:3] = init['position']
     q0[3:7] = pin.Quaternion(pin.rpy.rpyToMatrix(*init['rpy'])).coeffs()
     q0[7:] = init['joints']
-    rov = GeneralLaw(lp, desc, 'fast', q0=q0, seed=1)
+    rov = {'compiled': GeneralLaw(lp, desc, 'fast', q0=q0, seed=1),
+           'reference': GeneralLaw(lp, desc, 'reference', q0=q0, seed=1)}
     rows.append(('BlueROV2 + arm (nv 10)', lp.variant, time_update(rov, q0, a.states, a.repeats)))
-    print(f'µs per call, best of {a.repeats} passes over {a.states} states')
-    print('| robot | variant | update, before | update, after | before / after | evaluate, before | '
-          'evaluate, after | planar compiled law |')
-    print('|---|---|---|---|---|---|---|---|')
+    print(f'µs per call, best of {a.repeats} passes over {a.states} states (reference: 3 passes)')
+    print('| robot | variant | update, compiled | update, reference | reference / compiled | evaluate, compiled | '
+          'TaskSpaceController.update |')
+    print('|---|---|---|---|---|---|---|')
     for name, variant, r in rows:
-        pc = f"{r['planar_compiled']:.0f}" if 'planar_compiled' in r else '–'
-        print(f"| {name} | `{variant}` | {r['update_before']:.0f} | {r['update_after']:.0f} | "
-              f"{r['update_before'] / r['update_after']:.2f} | {r['evaluate_before']:.0f} | "
-              f"{r['evaluate_after']:.1f} | {pc} |")
+        fe = f"{r['front end']:.1f}" if 'front end' in r else '–'
+        print(f"| {name} | `{variant}` | {r['compiled']:.1f} | {r['reference']:.0f} | "
+              f"{r['reference'] / r['compiled']:.0f} | {r['evaluate']:.1f} | {fe} |")
     return 0
 
 
