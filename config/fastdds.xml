@@ -8,14 +8,17 @@
   default. A sample can be lost on this host too: a reader process that falls behind for a moment (a 2-core
   machine, a node starting) overflows its shared-memory port and the sample is discarded. In 3 s a 200 Hz loop
   running at several times real time has overwritten that sample in the writer's history (qos_depth), so the
-  loss is for good, and a lockstep loop waits for its re-send timeout. Heartbeats every 20 ms, answered at once,
-  repair it while it is still there. Nothing here touches transports or discovery (ROS_AUTOMATIC_DISCOVERY_RANGE
-  keeps DDS on the host).
+  loss is for good, and a lockstep loop waits for its re-send timeout. Heartbeats every 100 ms, answered at once,
+  repair it while it is still there (500 states are 0.5 s of a lockstep run at 10x real time). Not shorter: every
+  heartbeat of every writer is answered by every reader, and at 20 ms that was ~17 % of a free run's CPU (auvms
+  bench, issue 16: free_run_cpu_fraction 0.43 at 20 ms, 0.36 at 100 ms, 0.35 with Fast DDS's 3 s; the lockstep
+  period the same). Nothing here touches transports or discovery (ROS_AUTOMATIC_DISCOVERY_RANGE keeps DDS on the
+  host).
 -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <publisher profile_name="auvms_fast_repair" is_default_profile="true">
     <times>
-      <heartbeatPeriod><sec>0</sec><nanosec>20000000</nanosec></heartbeatPeriod>
+      <heartbeatPeriod><sec>0</sec><nanosec>100000000</nanosec></heartbeatPeriod>
       <nackResponseDelay><sec>0</sec><nanosec>0</nanosec></nackResponseDelay>
     </times>
   </publisher>

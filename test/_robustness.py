@@ -20,8 +20,10 @@ SEC = 1_000_000_000
 
 
 def node_proc(spawn, name, *, overrides=None, params_file=CONFIG, proc_name=None, remaps=None):
-    """A real node process (the launcher's command line), its output in the test's log files."""
-    from auvms_control.tools.launch import node_argv
+    """A real node process (the launcher's command line), its output in the test's log files; its observer topics
+    (ground truth, controller/*) with every state, as these tests read them state by state."""
+    from auvms_control.tools.launch import every_state, node_argv
+    overrides = {**every_state(name), **(overrides or {})}
     return spawn(node_argv(name, str(params_file), NS, overrides, remaps), name=proc_name or name)
 
 

@@ -147,7 +147,8 @@ def test_composed_launcher_runs_both_nodes_in_one_process(tmp_path):
     launcher = composed_launcher_class()(None, '/auvms', ('simulator', 'controller', 'trajectory', 'recorder'),
                                          {'simulator': {'duration': 5.0, 'mode': 'lockstep'},
                                           'controller': {'wait_for_trajectory': True}},
-                                         {'controller.rate': 100.0}, log_dir=str(tmp_path))
+                                         {'controller.rate': 100.0}, log_dir=str(tmp_path),
+                                         observer_period=launch.NODE_DEFAULTS)  # (as bench's runs)
     argv = launcher.argv('simulator')
     assert 'auvms_control.ros.loop_node' in ' '.join(argv)
     own, rest = split_argv(['loop', *argv[argv.index('-c') + 2:]])
@@ -155,4 +156,61 @@ def test_composed_launcher_runs_both_nodes_in_one_process(tmp_path):
     assert own['controller'] == {'controller.rate': 100.0, 'wait_for_trajectory': True}
     assert rest[1:] == ['--ros-args', '--params-file', launcher.params_file, '-r', '__ns:=/auvms']
     assert launcher.argv('trajectory') == launch.Launcher.argv(launcher, 'trajectory')
+    # A recorded run's default: every observer topic with every state, for both nodes of the loop process.
+    every = composed_launcher_class()(None, '/auvms', ('simulator', 'controller', 'trajectory', 'recorder'),
+                                      log_dir=str(tmp_path / 'every')).argv('simulator')
+    own, _ = split_argv(['loop', *every[every.index('-c') + 2:]])
+    assert own['simulator'] == launch.every_state('simulator') and own['controller'] == launch.every_state('controller')
     assert launch.ENTRY_POINTS['loop'] == 'auvms_control.ros.loop_node:main'
+
+
+def test_loop_hand_off_delivers_the_loop_messages_in_process():
+    """loop_node.HandOff: the simulator's state publishers and the controller's command publishers still publish
+    (DDS: the recorder), and hand the same bytes to the other node's callbacks, in order, one round per run();
+    the subscriptions they replace are destroyed; a publisher whose topic the other node does not read is left
+    alone."""
+    from types import SimpleNamespace
+    from auvms_control.ros.loop_node import HandOff
+
+    class Pub:
+        def __init__(self, name):
+            self.topic_name, self.sent = name, []
+
+        def publish(self, msg):
+            self.sent.append(msg)
+
+        def get_subscription_count(self):
+            return 1
+
+    got, destroyed = [], []
+
+    def node(**attrs):
+        return SimpleNamespace(destroy_subscription=destroyed.append, **attrs)
+
+    sim = node(pub_odom=Pub('/auvms/odom'), pub_js=Pub('/auvms/joint_states'),
+               command_inputs={'/auvms/cmd/thrusters': (lambda d: got.append(('thr', d)), 'sub-thr'),
+                               '/auvms/cmd/joint_torques': (lambda d: got.append(('jt', d)), 'sub-jt')})
+    thr, jt, other = Pub('/auvms/cmd/thrusters'), Pub('/auvms/cmd/joint_torques'), Pub('/auvms/cmd/wrench')
+
+    def answer(d):  # the controller answers once it has the pair: its commands are queued for the next round
+        got.append(('js', d))
+        ctrl.outputs.items[0][0].publish(b't1')
+        ctrl.outputs.items[1][0].publish(b'q1')
+    ctrl = node(state_inputs={'/auvms/odom': (lambda d: got.append(('odom', d)), 'sub-odom'),
+                              '/auvms/joint_states': (answer, 'sub-js')},
+                outputs=SimpleNamespace(items=[(thr, 'e1'), (jt, 'e2'), (other, 'e3')]))
+    odom_pub = sim.pub_odom
+    hand = HandOff()
+    names = hand.connect(sim, ctrl)
+    assert names == ['/auvms/odom', '/auvms/joint_states', '/auvms/cmd/thrusters', '/auvms/cmd/joint_torques']
+    assert sorted(destroyed) == ['sub-js', 'sub-jt', 'sub-odom', 'sub-thr']
+    assert ctrl.outputs.items[2] == (other, 'e3') and [e for _, e in ctrl.outputs.items] == ['e1', 'e2', 'e3']
+    assert sim.pub_odom.topic_name == '/auvms/odom' and sim.pub_odom.get_subscription_count() == 1
+    assert not hand.pending()
+    sim.pub_odom.publish(b'o1')
+    sim.pub_js.publish(b'j1')
+    assert odom_pub.sent == [b'o1'] and got == [] and hand.pending()  # published at once, handed over by run()
+    hand.run()
+    assert got == [('odom', b'o1'), ('js', b'j1')] and thr.sent == [b't1'] and hand.pending()
+    hand.run()
+    assert got[2:] == [('thr', b't1'), ('jt', b'q1')] and not hand.pending() and hand.delivered == 4

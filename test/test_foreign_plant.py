@@ -32,7 +32,7 @@ import time
 import numpy as np
 import pytest
 
-from auvms_control.tools.launch import node_argv
+from auvms_control.tools.launch import every_state, node_argv
 from auvms_control.tools.rosenv import wait_for
 
 from _robustness import CONFIG, NS, SEC, Probe, diagnostics, stamp_of
@@ -435,7 +435,8 @@ def test_simulator_takes_every_command_convention(spawn):
                 'command_timeout': 2.0, 'world_frame': 'odom', 'base_frame': BASE}
         if kind == 'float64_per_thruster':
             over['thruster_topics'] = topics
-        spawn(node_argv('simulator', str(CONFIG), f'{NS}_{kind}', over), name=f'simulator-{kind}')
+        spawn(node_argv('simulator', str(CONFIG), f'{NS}_{kind}', {**every_state('simulator'), **over}),
+              name=f'simulator-{kind}')
     probe = Probe()
     try:
         truth, pubs = {}, {}

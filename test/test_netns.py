@@ -276,8 +276,9 @@ def _env(ros_env, peer, profile=None):
 
 
 def _node(spawn, hosts, side, name, env, **over):
-    from auvms_control.tools.launch import node_argv
-    return spawn(hosts.exec(side, *node_argv(name, str(CONFIG), NS, over)), name=name, env=env)
+    from auvms_control.tools.launch import every_state, node_argv  # (the ground truth state by state)
+    return spawn(hosts.exec(side, *node_argv(name, str(CONFIG), NS, {**every_state(name), **over})), name=name,
+                 env=env)
 
 
 def _final_counters(proc) -> dict:

@@ -17,7 +17,8 @@ from pathlib import Path
 
 import pytest
 
-from auvms_control.tools.launch import (ENTRY_POINTS, Launcher, node_argv, scenario_parameters, write_params_file)
+from auvms_control.tools.launch import (ENTRY_POINTS, NODE_DEFAULTS, OBSERVER_PERIODS, Launcher, every_state,
+                                        node_argv, observer_periods, scenario_parameters, write_params_file)
 from auvms_control.tools.rosenv import entry_point_argv, scaled, wait_for
 
 REPO = Path(__file__).resolve().parent.parent
@@ -149,6 +150,9 @@ def _matched(listener, timeout=30, line='first state'):
 
 
 def _node(spawn, name, *extra, params_file=CONFIG, overrides=None, remaps=None, proc_name=None, ns=NS):
+    # The observer topics with every state: these tests read the ground truth state by state (the nodes' own
+    # periods: test_observer_topics_at_their_default_periods).
+    overrides = {**every_state(name), **(overrides or {})}
     argv = node_argv(name, str(params_file), ns, overrides, remaps) + list(extra)
     return spawn(argv, name=proc_name or name)
 
@@ -539,20 +543,20 @@ def test_launch_file_names_existing_executables_and_parameter_files():
 
 
 @pytest.mark.ros
-def test_observer_topics_at_their_own_periods(ros_env, tmp_path):
-    """clock_period, pose_period, ground_truth_period (simulator) and observers_period (controller) thin out the
-    topics only observers read, on the sim-time grid; the loop's own topics keep every period, and the run's final
-    state comes on every topic."""
+def test_observer_topics_at_their_default_periods(ros_env, tmp_path):
+    """By default (the nodes' own clock_period, pose_period, ground_truth_period and observers_period:
+    OBSERVER_PERIOD) the topics only observers read come every 0.05 s of sim time, on the stamps' grid, and a
+    recorder takes every one of them (each writer's sequence from 1 to its count, nothing dropped); the loop's own
+    topics keep every period, and the run's final state comes on every topic."""
+    from auvms_sim.common.params import OBSERVER_PERIOD
     from auvms_sim.wire.bag import BagReader
     period, _ = _period_ns()
-    every, duration = 0.1, 3.0
+    every, duration = OBSERVER_PERIOD, 3.0
     bag = tmp_path / 'thin.mcap'
-    sim = {'duration': duration, 'mode': 'lockstep', 'clock_period': every, 'pose_period': every,
-           'ground_truth_period': every}
     with Launcher(None, NS, ('simulator', 'controller', 'trajectory', 'recorder'),
-                  overrides={'simulator': sim, 'controller': {'observers_period': every},
+                  overrides={'simulator': {'duration': duration, 'mode': 'lockstep'},
                              'recorder': {'output': str(bag)}},
-                  env=ros_env, log_dir=str(tmp_path / 'logs')) as launcher:
+                  env=ros_env, log_dir=str(tmp_path / 'logs'), observer_period=NODE_DEFAULTS) as launcher:
         # The recorder knows every topic before the loop can start (the lockstep simulator waits for its first
         # commands, and the controller for the trajectory node, started last).
         launcher.start_recorded()
@@ -571,8 +575,10 @@ def test_observer_topics_at_their_own_periods(ros_env, tmp_path):
     # A state re-sent after lockstep_timeout goes out on every topic (off the grid): at most that many extra stamps.
     waits = int(re.search(r'lockstep_waits=(\d+)', (tmp_path / 'logs' / 'simulator.err').read_text()).group(1))
     late = end - 2 * 10**9  # (the last 2 s: /clock is not waited for above)
-    for topic in ('/clock', f'{NS}/end_effector/pose', f'{NS}/ground_truth/odom', f'{NS}/ground_truth/joint_states',
-                  f'{NS}/ground_truth/thrusters', f'{NS}/controller/tracking_error', f'{NS}/controller/body_wrench'):
+    thin = ('/clock', f'{NS}/end_effector/pose', f'{NS}/ground_truth/odom', f'{NS}/ground_truth/joint_states',
+            f'{NS}/ground_truth/end_effector/pose', f'{NS}/ground_truth/thrusters', f'{NS}/controller/tracking_error',
+            f'{NS}/controller/body_wrench', f'{NS}/controller/disturbance_estimate')
+    for topic in thin:
         got = {s for s in stamps[topic] if s >= late}
         # (the controller's answer to the final state may or may not beat its stop)
         final = {end} if '/controller/' not in topic else got & {end}
@@ -582,6 +588,78 @@ def test_observer_topics_at_their_own_periods(ros_env, tmp_path):
         got = {s for s in stamps[topic] if s >= late}
         final = {end} if '/cmd/' not in topic else got & {end}
         assert got == set(range(late, end, period)) | final, topic
+    # Recorded completely: every message each writer sent is in the bag (the recorder's sequence numbers).
+    log = (tmp_path / 'logs' / 'recorder.err').read_text()
+    for topic in thin + (f'{NS}/odom',):
+        count = reader.topics[topic].count
+        m = re.search(rf'  {re.escape(topic)}: (\d+) \(sequence (\d+)\.\.(\d+), (\d+) dropped\)', log)
+        assert m and tuple(map(int, m.groups())) == (count, 1, count, 0), (topic, m and m.group(0))
+    assert '0 dropped samples' in log
+    # Thinned: about one message per 0.05 s of the run on each, not one per state.
+    odom = reader.topics[f'{NS}/odom'].count
+    for topic in thin[2:]:
+        assert reader.topics[topic].count <= odom // round(grid / period) + waits + 3, topic
+
+
+def test_observer_periods_of_the_launcher(tmp_path):
+    """The launcher's observer_period: a recorded run sends every observer topic with every state (its bag for
+    auvms report), a run without the recorder keeps the nodes' own periods, a number sets them all; an override or
+    the scenario's own value wins; the names are the nodes' parameters."""
+    from auvms_control.ros.controller_node import all_defaults as controller_defaults
+    from auvms_sim.common.params import OBSERVER_PERIOD
+    from auvms_sim.ros.simulator_node import all_defaults as simulator_defaults
+    defaults = {'simulator': simulator_defaults(), 'controller': controller_defaults()}
+    for node, keys in OBSERVER_PERIODS.items():
+        assert keys and all(defaults[node][k] == OBSERVER_PERIOD for k in keys), node
+        assert every_state(node) == {k: 0.0 for k in keys}
+    assert every_state('trajectory') == {}
+    assert observer_periods(None, recorded=True) == 0.0 and observer_periods(None, recorded=False) is None
+    assert observer_periods(NODE_DEFAULTS, recorded=True) is None and observer_periods(0.2, False) == 0.2
+    for bad in (-1.0, 'often', float('nan')):
+        with pytest.raises(ValueError, match='observer_period'):
+            observer_periods(bad, True)
+    loop = ('simulator', 'controller', 'trajectory')
+
+    def periods(nodes, **kw):
+        launcher = Launcher(None, NS, nodes, log_dir=str(tmp_path / str(len(list(tmp_path.iterdir())))), **kw)
+        return {n: {k: launcher.overrides.get(n, {}).get(k) for k in OBSERVER_PERIODS[n]} for n in OBSERVER_PERIODS}
+
+    every = {n: {k: 0.0 for k in keys} for n, keys in OBSERVER_PERIODS.items()}
+    none = {n: {k: None for k in keys} for n, keys in OBSERVER_PERIODS.items()}
+    assert periods(loop + ('recorder',)) == every
+    assert periods(loop) == none
+    assert periods(loop + ('recorder',), observer_period=NODE_DEFAULTS) == none
+    assert periods(loop, observer_period=0.1) == {n: {k: 0.1 for k in keys} for n, keys in OBSERVER_PERIODS.items()}
+    got = periods(loop + ('recorder',), overrides={'simulator': {'clock_period': 0.5}})
+    assert got['simulator']['clock_period'] == 0.5 and got['simulator']['ground_truth_period'] == 0.0
+    scenario = tmp_path / 'scenario.yaml'
+    scenario.write_text(f'extends: {CONFIG}\nground_truth_period: 0.02\n')
+    launcher = Launcher(str(scenario), NS, loop + ('recorder',), log_dir=str(tmp_path / 'scn'))
+    assert 'ground_truth_period' not in launcher.overrides['simulator']
+    assert launcher.overrides['simulator']['clock_period'] == 0.0
+
+
+def test_rate_divider():
+    """RateDivider: the first stamp, then the first at or after the last one sent + period, in integer ns (no
+    drift over a long run); forced stamps go out off the grid; a stamp going back starts the grid over."""
+    from auvms_sim.ros.nodeutil import RateDivider
+    ms = 1_000_000
+    d = RateDivider(0.05)
+    sent = [s for s in range(0, 100_000 * 5 * ms, 5 * ms) if d.due(s)]  # 500 s of a 200 Hz loop
+    assert sent == list(range(0, 100_000 * 5 * ms, 50 * ms))
+    d = RateDivider(0.05)
+    assert [s for s in range(0, 200 * ms, 30 * ms) if d.due(s)] == [0, 60 * ms, 120 * ms, 180 * ms]  # off-grid
+    d = RateDivider(0.05)
+    assert d.due(0) and not d.due(10 * ms) and d.due(20 * ms, force=True) and not d.due(30 * ms)
+    assert d.due(50 * ms) and not d.due(50 * ms)  # (a repeated stamp once)
+    assert d.due(10 * ms) and not d.due(20 * ms) and d.due(60 * ms)  # back in time: a new grid from there
+    d = RateDivider(0.0)
+    assert all(d.due(s) for s in (0, 0, 5, 3))  # every stamp
+    d = RateDivider(0.05)
+    assert d.due(0) and not d.due(20 * ms)
+    d.set_period(0.01)  # a parameter change: from the next due stamp on
+    assert not d.due(40 * ms) and d.due(50 * ms) and d.due(60 * ms)
+    assert RateDivider(0.0).due(7, force=True)
 
 
 @pytest.mark.ros

@@ -380,3 +380,12 @@ def test_sequence_gaps_count_loss_of_one_writer_only():
     g.see(4)
     g.see(14)
     assert g.dropped == 4 and g.multi
+
+
+def test_batch_wait_is_checked():
+    """batch_wait (s a burst gathers before one wake-up takes it): 0 .. 0.1 s, else refused with its name."""
+    from auvms_sim.ros.recorder_node import BATCH_WAIT, ConfigError, RecorderConfig
+    assert RecorderConfig().batch_wait == BATCH_WAIT and RecorderConfig(batch_wait=0.0).validate()
+    for bad in (-0.001, 0.5, 'soon'):
+        with pytest.raises(ConfigError, match='batch_wait'):
+            RecorderConfig(batch_wait=bad).validate()

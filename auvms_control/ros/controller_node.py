@@ -69,9 +69,9 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 from auvms_sim.wire import cdr
 from auvms_sim.common import topics
 from auvms_sim.wire import conversions as cv
-from auvms_sim.ros.nodeutil import (ReaderGate, TypedParameters, defaults_of, field_docs, run_node, start_only_reason,
+from auvms_sim.ros.nodeutil import (RateDivider, ReaderGate, TypedParameters, defaults_of, field_docs, run_node, start_only_reason,
                                 usage_text)
-from auvms_sim.common.params import PLANT_SECTIONS, ParamError, PlantParams, _b, _f, _i, _s, from_dict
+from auvms_sim.common.params import OBSERVER_PERIOD, PLANT_SECTIONS, ParamError, PlantParams, _b, _f, _i, _s, from_dict
 
 from auvms_control.law.controller import ControllerParams, TaskSpaceController
 from auvms_control.trajectory.planner import from_points
@@ -107,9 +107,12 @@ class ControllerNodeParams:
     state_timeout: float = _f(0.5, 'pos', 'wall s without a state after which zero commands are published once')
     stamp_tolerance: float = _f(1.0, 'pos', 'sim s a state or trajectory stamp may lead the clock (else refused)')
     diagnostics_period: float = _f(1.0, 'pos', 'wall s between /diagnostics messages')
-    # Only observers read them (recorder, plots), and every message costs each reader a wake-up.
-    observers_period: float = _f(0.0, 'nonneg', 'sim s between controller/* messages (body_wrench, '
-                                                'tracking_error, disturbance_estimate); 0 = with every answer')
+    # Only observers read them (recorder, plots), and every message costs its publisher and each reader tens of
+    # µs of Python: 20 Hz by default, as the simulator's observer topics (a recorded run of the launcher: every
+    # answer).
+    observers_period: float = _f(OBSERVER_PERIOD, 'nonneg', 'sim s between controller/* messages (body_wrench, '
+                                                            'tracking_error, disturbance_estimate); 0 = with '
+                                                            'every answer')
     qos_depth: int = _i(500, 'pos', 'keep-last depth of the state and command topics')
     wait_for_subscribers: int = _i(0, 'nonneg', 'answer nothing until every output topic has this many matched '
                                                 'readers (the launcher: the observers started first, so that a '
@@ -389,8 +392,11 @@ class ControllerNode(Node):
         # not a queue of past states (lockstep has one state in flight, so nothing is lost there).
         latest = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
         # Raw, read by auvms_sim.wire.cdr and checked by the conversions (an rclpy Odometry object costs tens of µs).
-        self.create_subscription(Odometry, 'odom', self._on_odom, latest, raw=True)
-        self.create_subscription(JointState, 'joint_states', self._on_joint_states, latest, raw=True)
+        self.state_inputs = {}  # resolved topic -> (callback, subscription): the composed loop's hand-off
+        for msg_type, topic, callback in ((Odometry, 'odom', self._on_odom),
+                                          (JointState, 'joint_states', self._on_joint_states)):
+            s = self.create_subscription(msg_type, topic, callback, latest, raw=True)
+            self.state_inputs[s.topic_name] = (callback, s)
         spatial = cdr.SpatialVectorWriter if self.robot else cdr.PlanarVectorWriter
         self.wire_wrench = spatial('wrench', iface.base_frame)
         self.wire_vector = spatial('vector', iface.world_frame)
@@ -425,7 +431,7 @@ class ControllerNode(Node):
         self.psi_prev = None
         self.started = False
         self.last_state_wall = None
-        self.next_observers_t = -math.inf  # s: controller/* topics due (observers_period)
+        self.observers = RateDivider(self.cfg.node.observers_period)  # controller/* topics due
         self.timed_out = False
         self.stale = None      # latest: why the state is not fresh (None: fresh, or no state yet)
         self.had_state = False  # latest: a fresh pair has been used (before: nothing is published)
@@ -460,6 +466,7 @@ class ControllerNode(Node):
             new.continue_from(old)  # the one place a run is carried over (integrators, estimator, counters)
             self.ctrl = new
         self.velocity.tau = cfg.node.velocity_filter
+        self.observers.set_period(cfg.node.observers_period)
         self.velocity.max_gap = max(cfg.node.max_state_age, cfg.max_gap)
         self.get_logger().info(f'parameters changed: {", ".join(sorted(names))}')
 
@@ -663,10 +670,8 @@ class ControllerNode(Node):
         out = self.ctrl.update(t, q, qd, *desired)
         self.counters['states'] += 1
         self._publish(stamp, out.thrusters, out.joint_torques, out.applied_wrench)
-        period = self.cfg.node.observers_period
-        if period > 0 and t < self.next_observers_t - 1e-9:
+        if not self.observers.due(stamp):
             return
-        self.next_observers_t = t + period
         self.pub_wrench.publish(self.wire_wrench.encode(stamp, out.body_wrench))
         self.pub_error.publish(self.wire_vector.encode(stamp, out.error))
         self.pub_dist.publish(self.wire_vector.encode(stamp, out.tau_dis_hat))

@@ -138,7 +138,7 @@ def bench_core_reference(fast_period_us: float | None = None, duration: float = 
     Pinocchio + NumPy reference, measured in this run, and reference / compiled.
 
     * planar (the shipped scenario): the closed loop, plant (1 kHz) + controller, with ``simulation.backend`` fast
-      (auvms_sim.model.fastdyn, auvms_control.law.fastlaw; ``fast_period_us``, from core_rtf's run when given) and reference
+      (the compiled plant and auvms_control.law.general.compiled; ``fast_period_us``, from core_rtf's run when given) and reference
       (``duration`` sim s).
     * bluerov2_heavy_arm (6-DOF vehicle + arm, config/bluerov2_heavy_arm.yaml): the plant of auvms_sim.model,
       ``substeps`` RKMK4 steps per control period with the commands held, compiled kernel vs the reference
@@ -298,12 +298,13 @@ def bench_pingpong(ros: RosSide, env: dict, n: int = 1000) -> dict:
 
 # --- ROS loop runs ---------------------------------------------------------------------------------------------------
 
-def composed_launcher_class():
+def composed_launcher_class(via_dds: bool = False):
     """launch.Launcher with the simulator and controller composed in one process (auvms_control.ros.loop_node): the
     child named ``simulator`` runs the ``loop`` executable with both nodes' parameters, no ``controller`` child is
     started. Everything else is the launcher's own: the recorder's topic list (the same topics, the same
     publishers' names), its match before the loop starts, supervision (the simulator's end is the run's end) and
-    the stop order."""
+    the stop order. ``via_dds``: the loop's own messages through DDS too (loop --via-dds), not its in-process
+    hand-off."""
     from auvms_control.tools import launch
     from auvms_control.tools.rosenv import entry_point_argv
 
@@ -315,6 +316,8 @@ def composed_launcher_class():
             for node in ('simulator', 'controller'):
                 for k, v in {**self.common, **self.overrides.get(node, {})}.items():
                     args += [f'--{node}', f'{k}:={launch.ros_value(v)}']
+            if via_dds:
+                args.insert(0, '--via-dds')
             return entry_point_argv(launch.ENTRY_POINTS['loop'], *args, '--ros-args', '--params-file',
                                     self.params_file, '-r', f'__ns:={self.namespace}', prog='loop')
 
@@ -326,12 +329,14 @@ def composed_launcher_class():
 
 def _run_nodes(ros: RosSide, env: dict, log_dir: str, mode: str, duration: float, rate: float | None,
                timeout: float, simulator: dict | None = None, controller: dict | None = None,
-               realtime_priority: int = 0, composed: bool = False) -> dict:
+               realtime_priority: int = 0, composed: bool = False, observer_period=None) -> dict:
     """Simulator, controller, trajectory and recorder via the launcher until the simulator ends; the simulator's
     last /diagnostics status (real_time_factor, steps, latency_*), the recorder's, and the CPU µs each node
-    process used per control period (between the first and the last simulator status of the run: start-up is
-    not counted). ``simulator``, ``controller``: more parameters of those nodes. ``composed``: the simulator and
-    controller in one process (``loop``, counted under that name)."""
+    process used per control period (between the first and the last simulator status of the run once the
+    trajectory node has started: no node's start-up is counted). ``simulator``, ``controller``: more parameters of those nodes. ``composed``: the simulator and
+    controller in one process (``loop``, counted under that name). ``observer_period``: the launcher's (sim s of
+    the observer topics, 0 = every state); None: the nodes' own defaults, recorded as they are (not the every-state
+    series of the launcher's recorded runs)."""
     from auvms_control.tools import launch
     os.makedirs(log_dir, exist_ok=True)
     overrides = {
@@ -345,14 +350,18 @@ def _run_nodes(ros: RosSide, env: dict, log_dir: str, mode: str, duration: float
     common = {} if rate is None else {'controller.rate': float(rate)}
     nodes = ('simulator', 'controller', 'trajectory', 'recorder')
     ros.status.clear()
-    cls = composed_launcher_class() if composed else launch.Launcher
+    cls = composed_launcher_class(COMPOSED_VIA_DDS[0]) if composed else launch.Launcher
     launcher = cls(None, NAMESPACE, nodes, overrides, common, log_dir=log_dir, env=env,
-                   realtime_priority=realtime_priority)
+                   realtime_priority=realtime_priority,
+                   observer_period=launch.NODE_DEFAULTS if observer_period is None else observer_period)
     launcher.start_recorded(tick=lambda: ros.spin(0.01))  # the recorder matched before the loop starts
     marks = []  # (steps, {node: cpu s}) at each new simulator status
+    started = []  # the trajectory node has started its trajectory (its start-up is behind it)
 
     def tick():
         ros.spin(0.05)
+        if not started and 'start at t =' in _read(os.path.join(log_dir, 'trajectory.err')):
+            started.append(len(marks))  # the marks from here on
         st = ros.status.get(SIMULATOR_STATUS)
         if st is not None and (not marks or marks[-1][2] != st[0]):
             steps = int(_float(st[1], 'steps') or 0)
@@ -365,6 +374,10 @@ def _run_nodes(ros: RosSide, env: dict, log_dir: str, mode: str, duration: float
     sim = ros.status.get(SIMULATOR_STATUS, (None, {}))[1]
     rec = ros.status.get(RECORDER_STATUS, (None, {}))[1]
     cpu = None
+    # In free run the simulator advances before the trajectory node, started last, has even loaded its modules
+    # (~1 s of CPU): not a control period's cost. From its start on when the run had two statuses after it.
+    if started and len(marks) - started[0] >= 2:
+        marks = marks[started[0]:]
     if len(marks) >= 2 and marks[-1][0] > marks[0][0]:
         (n0, c0, _), (n1, c1, _) = marks[0], marks[-1]
         if all(c0[k] is not None and c1[k] is not None for k in c0):
@@ -381,6 +394,7 @@ def _run_nodes(ros: RosSide, env: dict, log_dir: str, mode: str, duration: float
 
 
 LOOP_TOPICS = ('odom', 'joint_states', 'cmd/thrusters', 'cmd/joint_torques')
+COMPOSED_VIA_DDS = [False]  # --composed-via-dds (run())
 
 
 def loop_messages(path: str) -> dict | None:
@@ -431,6 +445,14 @@ def first_difference(a: dict | None, b: dict | None) -> str | None:
     return None
 
 
+def _read(path: str) -> str:
+    try:
+        with open(path, encoding='utf-8', errors='replace') as fh:
+            return fh.read()
+    except OSError:
+        return ''
+
+
 def _recorder_dropped(log_path: str) -> int | None:
     """The samples the recorder counted as never received (its closing summary line), None if it has none."""
     import re
@@ -470,9 +492,10 @@ def thin_observers(period: float) -> tuple[dict, dict]:
 
 def bench_lockstep(ros: RosSide, env: dict, log_dir: str, duration: float = 30.0,
                    rate: float = LOCKSTEP_RATE, simulator: dict | None = None, controller: dict | None = None,
-                   name: str = 'lockstep', composed: bool = False) -> dict:
+                   name: str = 'lockstep', composed: bool = False, observer_period=None) -> dict:
     r = _run_nodes(ros, env, os.path.join(log_dir, name), 'lockstep', duration, rate,
-                   timeout=120.0 + 2.0 * duration, simulator=simulator, controller=controller, composed=composed)
+                   timeout=120.0 + 2.0 * duration, simulator=simulator, controller=controller, composed=composed,
+                   observer_period=observer_period)
     sim = r['simulator']
     rtf = _float(sim, 'real_time_factor')
     out = {'ros_lockstep_rtf': rtf, 'lockstep_rate_hz': rate,
@@ -493,10 +516,10 @@ def bench_lockstep(ros: RosSide, env: dict, log_dir: str, duration: float = 30.0
 
 def bench_latency(ros: RosSide, env: dict, log_dir: str, duration: float = 8.0,
                   simulator: dict | None = None, realtime_priority: int = 0, name: str = 'free_run',
-                  composed: bool = False) -> dict:
+                  composed: bool = False, observer_period=None) -> dict:
     r = _run_nodes(ros, env, os.path.join(log_dir, name), 'free_run', duration, None,
                    timeout=120.0 + 2.0 * duration, simulator=simulator, realtime_priority=realtime_priority,
-                   composed=composed)
+                   composed=composed, observer_period=observer_period)
     sim = r['simulator']
     lat = {'median': _float(sim, 'latency_median_us'), 'p99': _float(sim, 'latency_p99_us'),
            'max': _float(sim, 'latency_max_us'), 'samples': int(_float(sim, 'latency_samples') or 0)}
@@ -656,6 +679,13 @@ def add_arguments(parser) -> None:
     parser.add_argument('--realtime-priority', type=int, default=0, metavar='N',
                         help="a second free-run latency run with the simulator and controller SCHED_FIFO at priority "
                              "N (the launcher's --realtime-priority; 0 = no such run, the default)")
+    parser.add_argument('--observer-period', type=float, default=None, metavar='S',
+                        help="the launcher's --observer-period in every ROS run: sim s between the messages of "
+                             '/clock, end_effector/pose, ground_truth/* and controller/* (0 = with every state, as '
+                             "before issue 16); default: the nodes' own (0.05 s)")
+    parser.add_argument('--composed-via-dds', action='store_true',
+                        help="the composed runs' loop messages through DDS (loop --via-dds) instead of the loop's "
+                             'in-process hand-off')
     parser.add_argument('--ground-truth-period', type=float, default=None, metavar='S',
                         help="the simulator's ground_truth_period in both ROS runs (default: its own, 0 = every "
                              'state)')
@@ -714,6 +744,12 @@ def run(args) -> int:
     if args.dds_profile is not None:
         os.environ['FASTRTPS_DEFAULT_PROFILES_FILE'] = os.path.abspath(args.dds_profile) if args.dds_profile else ''
     res['executor'] = os.environ.get('AUVMS_EXECUTOR', 'events')
+    COMPOSED_VIA_DDS[0] = bool(args.composed_via_dds)
+    if args.composed_via_dds:
+        res['composed_via_dds'] = True
+    op = args.observer_period  # None: the nodes' own periods
+    if op is not None:
+        res['observer_period_s'] = op
     sim_params = {} if args.ground_truth_period is None else {'ground_truth_period': float(args.ground_truth_period)}
     if sim_params:
         res['ground_truth_period'] = sim_params['ground_truth_period']
@@ -739,29 +775,33 @@ def run(args) -> int:
             if 'ros_lockstep_rtf' in wanted:
                 print(f'bench: ROS lockstep at {LOCKSTEP_RATE:g} Hz, {args.lockstep_duration:g} s sim ...',
                       file=sys.stderr)
-                res.update(bench_lockstep(ros, env, log_dir, args.lockstep_duration, simulator=sim_params))
+                res.update(bench_lockstep(ros, env, log_dir, args.lockstep_duration, simulator=sim_params,
+                                          observer_period=op))
                 if args.thin_period > 0:
                     print(f'bench: ROS lockstep, observer topics every {args.thin_period:g} s ...', file=sys.stderr)
                     thin_sim, thin_ctrl = thin_observers(args.thin_period)
                     thin = bench_lockstep(ros, env, log_dir, args.lockstep_duration,
-                                          simulator={**sim_params, **thin_sim}, controller=thin_ctrl, name='thin')
+                                          simulator={**sim_params, **thin_sim}, controller=thin_ctrl, name='thin',
+                                          observer_period=op)
                     res['thin_period_s'] = args.thin_period
                     res.update({k.replace('lockstep', 'thin', 1).replace('ros_thin_rtf', 'ros_lockstep_thin_rtf'): v
                                 for k, v in thin.items()})
             if 'latency_us' in wanted:
                 print(f'bench: free-run latency, {args.latency_duration:g} s ...', file=sys.stderr)
-                res.update(bench_latency(ros, env, log_dir, args.latency_duration, simulator=sim_params))
+                res.update(bench_latency(ros, env, log_dir, args.latency_duration, simulator=sim_params,
+                                         observer_period=op))
                 if args.realtime_priority > 0:
                     print(f'bench: free-run latency, simulator and controller SCHED_FIFO {args.realtime_priority} '
                           '...', file=sys.stderr)
                     rt = bench_latency(ros, env, log_dir, args.latency_duration, simulator=sim_params,
-                                       realtime_priority=args.realtime_priority, name='free_run_rt')
+                                       realtime_priority=args.realtime_priority, name='free_run_rt', observer_period=op)
                     res.update({f'rt_{k}': v for k, v in rt.items()})
             if 'composed' in wanted:
                 print(f'bench: composed (simulator + controller in one process): lockstep '
                       f'{args.lockstep_duration:g} s sim ...', file=sys.stderr)
                 res.update(_prefixed(bench_lockstep(ros, env, log_dir, args.lockstep_duration, simulator=sim_params,
-                                                    name='composed_lockstep', composed=True), 'composed_'))
+                                                    name='composed_lockstep', composed=True, observer_period=op),
+                                      'composed_'))
                 if res.get('lockstep_bag'):  # determinism: the same states and commands as the separate processes'
                     diff = first_difference(loop_messages(res['lockstep_bag']),
                                             loop_messages(res['composed_lockstep_bag']))
@@ -770,7 +810,8 @@ def run(args) -> int:
                         res['composed_lockstep_difference'] = diff
                 print(f'bench: composed: free-run latency, {args.latency_duration:g} s ...', file=sys.stderr)
                 res.update(_prefixed(bench_latency(ros, env, log_dir, args.latency_duration, simulator=sim_params,
-                                                   name='composed_free_run', composed=True), 'composed_'))
+                                                   name='composed_free_run', composed=True, observer_period=op),
+                                      'composed_'))
             if 'recorder_msgs_per_s' in wanted:
                 print('bench: recorder throughput ...', file=sys.stderr)
                 res.update(bench_recorder(ros, env, log_dir, args.recorder_seconds, args.recorder_max_rate))

@@ -2,12 +2,17 @@
 
     python -m auvms_control.tools.launch [--scenario FILE] [--namespace NS] [--free-run] [--duration S] [--seed N]
                                    [--record [BAG]] [--log-dir DIR] [--realtime-priority N]
-                                   [-p NODE:NAME:=VALUE ...]
+                                   [--observer-period S] [-p NODE:NAME:=VALUE ...]
 
 Every node gets ``--ros-args --params-file <scenario> -r __ns:=<namespace>`` (plus its own ``-p`` overrides).
 The scenario (``config/auvms.yaml`` by default; ``extends`` chains and plain YAML are resolved) is checked first
 (a bad value names the key) and written as one ROS parameter file for all nodes. DDS discovery stays on this
 host (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST unless set).
+
+The topics only observers read (/clock, end_effector/pose, ground_truth/*, controller/*) come every 0.05 s of
+sim time, the nodes' default; a recorded run (``--record``) sends them with every state, so that the bag holds
+the series ``auvms report`` needs sample by sample; ``--observer-period S`` sets them for any run (0 = every
+state).
 
 Supervision: the simulator ending with exit code 0 (its ``duration`` reached) is the normal end; any other node
 ending, or the simulator failing, stops the rest cleanly (SIGINT, then SIGTERM, SIGKILL) and is reported with the
@@ -49,6 +54,13 @@ LOOP_STARTER = 'trajectory'
 RECORDER_MATCH_TIMEOUT = 60.0  # s (x time_scale()) for the recorder to match every publisher before the loop starts
 RECORDER_MATCH_WARN = 10.0     # s after which the missing ones are named (and the wait goes on)
 RECORDED_ACK_PERIOD = 400      # control periods (2 s at 200 Hz): below the writers' qos_depth (500), so none is overwritten
+# The periods (sim s) of the topics only observers read, per node: the nodes send them every OBSERVER_PERIOD by
+# default (auvms_sim.common.params: each message costs its publisher and every reader tens of µs). A recorded run
+# sends them with every state unless told otherwise (observer_period), so that its bag has the whole series auvms
+# report and auvms demo compare sample by sample.
+OBSERVER_PERIODS = {'simulator': ('ground_truth_period', 'pose_period', 'clock_period'),
+                    'controller': ('observers_period',)}
+NODE_DEFAULTS = 'node'  # observer_period: the nodes' own periods, recorded or not
 
 
 _MATCHED = re.compile(r'(?:^|: )matched (\S+): \d+ publishers?$', re.M)  # the recorder's log line
@@ -100,6 +112,31 @@ def ros_value(v) -> str:
     if isinstance(v, (list, tuple)):
         return '[' + ', '.join(ros_value(x) for x in v) + ']'
     return str(v)
+
+
+def every_state(name: str) -> dict:
+    """The parameters of node ``name`` that send each of its observer topics with every state (OBSERVER_PERIODS;
+    {} for a node without any): for a run whose readers need the whole series, e.g. a test that compares it state
+    by state."""
+    return {k: 0.0 for k in OBSERVER_PERIODS.get(name, ())}
+
+
+def observer_periods(observer_period, recorded: bool) -> float | None:
+    """The period (sim s) the launcher gives every observer topic (OBSERVER_PERIODS), None for the nodes' own
+    defaults: ``observer_period`` None means with every state (0.0) in a recorded run; ValueError for a negative or
+    non-numeric value."""
+    if observer_period == NODE_DEFAULTS:
+        return None
+    if observer_period is None:
+        return 0.0 if recorded else None
+    try:
+        value = float(observer_period)
+    except (TypeError, ValueError):
+        raise ValueError(f'observer_period: a period in sim s (0 = every state) or {NODE_DEFAULTS!r}, got '
+                         f'{observer_period!r}') from None
+    if not (value >= 0.0 and value < float('inf')):
+        raise ValueError(f'observer_period: must be >= 0 sim s, got {observer_period!r}')
+    return value
 
 
 def node_argv(name: str, params_file: str, namespace: str, overrides: dict | None = None,
@@ -202,12 +239,16 @@ class Launcher:
     """Start, supervise and stop a set of auvms nodes. Use as a context manager (stops at exit).
 
     overrides: {node name: {param: value}}; common: {param: value} for every node; remaps: {node: {from: to}}.
+    observer_period: sim s between the messages of the topics only observers read (OBSERVER_PERIODS: /clock,
+    end_effector/pose, ground_truth/*, controller/*; 0 = with every state); None (default): with every state when
+    the recorder is in the run, else the nodes' defaults; NODE_DEFAULTS: the nodes' defaults in any run. An
+    override of one of those parameters, or the scenario's, wins.
     """
 
     def __init__(self, scenario: str | None = None, namespace: str = DEFAULT_NAMESPACE, nodes=DEFAULT_NODES,
                  overrides: dict | None = None, common: dict | None = None, remaps: dict | None = None,
                  log_dir: str | None = None, env: dict | None = None, domain_id: int | None = None,
-                 echo: bool = False, realtime_priority: int = 0):
+                 echo: bool = False, realtime_priority: int = 0, observer_period: float | str | None = None):
         unknown = [n for n in nodes if n not in ENTRY_POINTS]
         if unknown:
             raise ValueError(f'unknown node(s) {unknown}; known: {", ".join(ENTRY_POINTS)}')
@@ -219,6 +260,13 @@ class Launcher:
         self.parameters = scenario_parameters(scenario)  # ParamError: bad scenario, nothing started
         self.params_file = write_params_file(self.parameters, os.path.join(self.log_dir, 'params.yaml'))
         self.overrides = {k: dict(v) for k, v in (overrides or {}).items()}
+        self.observer_period = observer_periods(observer_period, 'recorder' in self.nodes)
+        if self.observer_period is not None:
+            for node, keys in OBSERVER_PERIODS.items():
+                if node in self.nodes:
+                    for k in keys:
+                        if k not in (common or {}) and k not in self.parameters:  # (the scenario's own wins)
+                            self.overrides.setdefault(node, {}).setdefault(k, self.observer_period)
         if 'recorder' in self.nodes:
             rec = self.overrides.setdefault('recorder', {})
             if not any(k in rec for k in ('topics', 'types', 'regex')):
@@ -448,11 +496,17 @@ def main(argv=None) -> int:
     ap.add_argument('--robot', metavar='SCENARIO',
                     help="a URDF robot's scenario or robot YAML (config/scenarios/bluerov2_circle.yaml): the "
                          "simulator and controller run it (robot:=), the trajectory node its trajectory section")
+    ap.add_argument('--observer-period', type=float, metavar='S',
+                    help='sim s between the messages of the topics only observers read (/clock, end_effector/pose, '
+                         'ground_truth/*, controller/*; 0 = with every state); default: the nodes\' own (0.05 s), '
+                         'with --record every state (a bag for auvms report)')
     ap.add_argument('-p', dest='params', action='append', metavar='[NODE:]NAME:=VALUE',
                     help='parameter override for one node or all')
     args = ap.parse_args(argv)
     if not 0 <= args.realtime_priority <= 99:
         ap.error(f'--realtime-priority must be 0 (off) .. 99, got {args.realtime_priority}')
+    if args.observer_period is not None and not 0 <= args.observer_period < float('inf'):
+        ap.error(f'--observer-period must be >= 0 sim s (0 = every state), got {args.observer_period}')
     try:
         per, common = _overrides(args.params)
     except argparse.ArgumentTypeError as exc:
@@ -485,7 +539,8 @@ def main(argv=None) -> int:
             per.setdefault('recorder', {})['output'] = args.record
     try:
         launcher = Launcher(args.scenario, args.namespace, nodes, per, common, log_dir=args.log_dir,
-                            echo=not args.quiet, realtime_priority=args.realtime_priority)
+                            echo=not args.quiet, realtime_priority=args.realtime_priority,
+                            observer_period=args.observer_period)
     except ParamError as exc:
         print(f'launch: bad scenario: {exc}', file=sys.stderr)
         return 2

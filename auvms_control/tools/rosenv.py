@@ -22,7 +22,7 @@ DDS_PROFILE_VAR = 'FASTRTPS_DEFAULT_PROFILES_FILE'
 
 
 def dds_profile() -> str | None:
-    """The shipped Fast DDS profile (config/fastdds.xml: 20 ms heartbeats), None if it cannot be found."""
+    """The shipped Fast DDS profile (config/fastdds.xml: 100 ms heartbeats), None if it cannot be found."""
     from auvms_sim.common.params import config_dir
     try:
         path = os.path.join(config_dir(), 'fastdds.xml')

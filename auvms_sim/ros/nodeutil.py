@@ -69,6 +69,39 @@ def usage_text(prog: str, summary: str, params: dict, docs: dict, topics: Iterab
     return '\n'.join(lines) + '\n'
 
 
+class RateDivider:
+    """Which messages of a topic group sent every ``period`` sim s go out: the first stamp, then the first stamp
+    at or after the previous one sent + period (integer ns: stamps on the control grid land exactly on a period
+    that is a whole number of control periods; one that is not gives the nearest later stamp, never drift).
+    period 0: every stamp. ``due(stamp, force=True)`` says yes without moving the grid (a lockstep re-send, a
+    run's final state). A stamp going backwards (a restarted simulator, a reset law) starts the grid over."""
+
+    __slots__ = ('period_ns', 'next_ns', 'last_ns')
+
+    def __init__(self, period: float = 0.0):
+        self.period_ns = 0
+        self.next_ns = None  # the first stamp due on the grid
+        self.last_ns = None  # the last stamp sent
+        self.set_period(period)
+
+    def set_period(self, period: float) -> None:
+        """A new period (a parameter change), from the next stamp due on."""
+        self.period_ns = max(0, int(round(float(period) * 1e9)))
+
+    def due(self, stamp_ns: int, force: bool = False) -> bool:
+        nxt, last = self.next_ns, self.last_ns
+        if force:
+            if nxt is None or (last is not None and stamp_ns < last):
+                self.next_ns = stamp_ns + self.period_ns
+            self.last_ns = stamp_ns
+            return True
+        if self.period_ns <= 0 or nxt is None or stamp_ns >= nxt or stamp_ns < last:
+            self.next_ns = stamp_ns + self.period_ns
+            self.last_ns = stamp_ns
+            return True
+        return False
+
+
 def wants_help(argv) -> bool:
     """-h/--help among the node's own arguments (before any --ros-args)."""
     for a in argv[1:]:
@@ -284,10 +317,12 @@ def run_node(make_node: Callable[[], object], argv=None, usage: str = '', prog: 
 
 
 def run_nodes(make_nodes: Callable[[list], None], argv=None, usage: str = '', prog: str = 'node',
-              sim_time: bool = False) -> int:
+              sim_time: bool = False, work=None) -> int:
     """run_node for several nodes in one process and one executor (the composed loop): ``make_nodes(nodes)``
     appends them (those made before a ParamError are cleaned up); the run ends when one is finished. The exit
-    code is the first non-zero one in their order."""
+    code is the first non-zero one in their order. ``work``: more to run between the executor's callbacks (the
+    composed loop's hand-off queue: ``work.pending()`` -> bool, ``work.run()``); while it is pending the executor is
+    only polled."""
     argv = list(sys.argv if argv is None else argv)
     if wants_help(argv):
         sys.stdout.write(usage)
@@ -324,8 +359,13 @@ def run_nodes(make_nodes: Callable[[list], None], argv=None, usage: str = '', pr
         # sight, a full collection no longer walks it (a pause of milliseconds in the loop otherwise).
         gc.collect()
         gc.freeze()
-        while rclpy.ok() and not any(n.finished for n in nodes) and not stop:
-            executor.spin_once(timeout_sec=0.1)
+        if work is None:
+            while rclpy.ok() and not any(n.finished for n in nodes) and not stop:
+                executor.spin_once(timeout_sec=0.1)
+        else:
+            while rclpy.ok() and not any(n.finished for n in nodes) and not stop:
+                executor.spin_once(timeout_sec=0.0 if work.pending() else 0.1)
+                work.run()
         linger(executor, nodes, stop)
         code = next((c for c in (int(getattr(n, 'exit_code', 0)) for n in nodes) if c), 0)
     except (KeyboardInterrupt, ExternalShutdownException):

@@ -50,6 +50,8 @@ parameters (--ros-args -p NAME:=VALUE):
   chunk_size          bytes of messages per chunk (default 786432)
   max_chunk_age       s after which an open chunk is written out (default 1.0): the SIGKILL loss bound
   diagnostics_period  s between /diagnostics counts (default 1.0)
+  batch_wait          s a burst of messages gathers before it is taken in one wake-up (default 0.002; 0: at once);
+                      the log times are the receive times whatever this is
   use_sim_time        as every node (stamps of /diagnostics); log times are always wall receive times
 
 log lines others wait for: 'matched TOPIC: N publisher(s)' when a topic's first publisher is matched, and
@@ -61,7 +63,7 @@ example:
 """
 
 DEFAULT_EXCLUDE = '^/parameter_events$'
-BATCH_WAIT = 0.002  # s the recorder waits after a wake-up that took messages (see main)
+BATCH_WAIT = 0.002  # s the recorder lets a burst gather before it takes it (batch_wait; see main)
 MATCH_CHECK_PERIOD = 0.05  # s between checks of the listed topics' matched publishers, until all have one
 
 
@@ -83,6 +85,7 @@ class RecorderConfig:
     chunk_size: int = DEFAULT_CHUNK_SIZE
     max_chunk_age: float = DEFAULT_MAX_CHUNK_AGE
     diagnostics_period: float = 1.0
+    batch_wait: float = BATCH_WAIT
 
     def validate(self):
         for key in ('regex', 'exclude_regex'):
@@ -94,6 +97,8 @@ class RecorderConfig:
             value = getattr(self, key)
             if not (isinstance(value, (int, float)) and value > 0):
                 raise ConfigError(f'{key}: must be > 0 s, got {value!r}')
+        if not (isinstance(self.batch_wait, (int, float)) and 0 <= self.batch_wait <= 0.1):
+            raise ConfigError(f'batch_wait: must be 0 .. 0.1 s, got {self.batch_wait!r}')
         for key in ('queue_depth', 'chunk_size'):
             value = getattr(self, key)
             if not (isinstance(value, int) and value > 0):
@@ -199,11 +204,8 @@ class TakeLoop:
         self.entries.append((sub, handler))
         self._wait_set = None
 
-    def spin_once(self, timeout_s: float) -> int:
-        """Wait up to ``timeout_s`` for a message, then take every ready one; the number taken."""
-        if not self.entries:
-            time.sleep(timeout_s)
-            return 0
+    def _ready(self, timeout_s: float):
+        """The handles of the subscriptions with a message, after waiting up to ``timeout_s`` for one."""
         if self._wait_set is None:
             self._wait_set = _rclpy.WaitSet(len(self.entries), 0, 0, 0, 0, 0, self.context.handle)
         ws = self._wait_set
@@ -214,13 +216,27 @@ class TakeLoop:
             for sub, _ in self.entries:
                 ws.add_subscription(sub.handle)
             ws.wait(int(timeout_s * 1e9))
-            ready = ws.get_ready_entities('subscription')
-            if not ready:
-                return 0
-            batch = []
+            return ws.get_ready_entities('subscription')
+
+    def spin_once(self, timeout_s: float, gather: float = 0.0) -> int:
+        """Wait up to ``timeout_s`` for a message, then take every ready one; the number taken. ``gather`` s: once
+        a message is there, wait that long before taking, so that the rest of its burst (a control period's state,
+        then its commands a moment later) comes in the same wake-up."""
+        if not self.entries:
+            time.sleep(timeout_s)
+            return 0
+        ready = self._ready(timeout_s)
+        if not ready:
+            return 0
+        if gather > 0:
+            time.sleep(gather)
+            ready = self._ready(0.0)
+        batch = []
+        with contextlib.ExitStack() as stack:
             for sub, handler in self.entries:
                 if sub.handle.pointer not in ready:
                     continue
+                stack.enter_context(sub.handle)
                 take = sub.handle.take_message
                 while True:
                     got = take(sub.msg_type, True)
@@ -500,11 +516,10 @@ def main(argv=None):
         executor = make_executor()  # the node's own services and parameter events (messages: node.loop)
         executor.add_node(node)
         while not stop and rclpy.ok():
-            if node.loop.spin_once(0.05):
-                # Let a burst (a control period's dozen messages) gather and take it in one wake-up: a wake-up per
-                # message is most of a recorder's CPU (measured: ~1150 -> 460-800 µs per 5 ms period in free run).
-                # The log times are the RMW's receive times, so the wait does not move them.
-                time.sleep(BATCH_WAIT)
+            # A burst (a control period's state, then its commands ~1 ms later) gathers and is taken in one
+            # wake-up: a wake-up per message is most of a recorder's CPU. The log times are the RMW's receive times,
+            # so the wait does not move them.
+            node.loop.spin_once(0.05, gather=node.config.batch_wait)
             node.tick()
             executor.spin_once(timeout_sec=0)
         # Drain what has already arrived (bounded), then finalize.

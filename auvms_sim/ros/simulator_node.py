@@ -60,9 +60,9 @@ from auvms_sim.common import topics
 from auvms_sim.wire import conversions as cv
 from auvms_sim.ros.latency import LatencyMeter
 from auvms_sim.plant.lockstep import FUTURE, STALE, LockstepScheduler
-from auvms_sim.ros.nodeutil import (ReaderGate, TypedParameters, defaults_of, field_docs, run_node, start_only_reason, usage_text,
+from auvms_sim.ros.nodeutil import (RateDivider, ReaderGate, TypedParameters, defaults_of, field_docs, run_node, start_only_reason, usage_text,
                                   wait_acked)
-from auvms_sim.common.params import DEFAULT_CONTROL_RATE, PLANT_SECTIONS, ParamError, PlantParams, _f, _i, _s, from_dict
+from auvms_sim.common.params import DEFAULT_CONTROL_RATE, OBSERVER_PERIOD, PLANT_SECTIONS, ParamError, PlantParams, _f, _i, _s, from_dict
 from auvms_sim.plant.plant import Plant
 from auvms_sim.ros.plant_views import PlanarView, RobotView, clamp
 
@@ -84,13 +84,19 @@ class SimulatorNodeParams:
     lockstep_timeout: float = _f(0.2, 'pos', 'lockstep: wall s without an answer before the state is re-sent '
                                              '(keep it below the controller state_timeout)')
     markers_period: float = _f(0.1, 'nonneg', 'sim s between MarkerArray messages; 0 = none')
-    # Every message costs each of its readers a wake-up (tens of µs of CPU on both sides): the topics that only
-    # observers read can come less often than the states (auvms bench measures what that buys in lockstep).
-    ground_truth_period: float = _f(0.0, 'nonneg', 'sim s between ground_truth/* messages; 0 = with every state '
-                                                   '(four messages a period: a large part of its cost)')
-    pose_period: float = _f(0.0, 'nonneg', 'sim s between end_effector/pose messages; 0 = with every state')
-    clock_period: float = _f(0.0, 'nonneg', 'sim s between /clock messages; 0 = with every state (keep it well '
-                                            'below the controller stamp_tolerance, 1 s)')
+    # Every message costs its publisher and each of its readers tens of µs of Python (a wake-up, a take): the
+    # topics that only observers read (recorder, viewers, the trajectory node's start and sim time) come at
+    # OBSERVER_PERIOD by default, the loop's own (odom, joint_states) with every state (auvms bench: the CPU per
+    # control period and the lockstep period; a recorded run of the launcher sends them with every state).
+    ground_truth_period: float = _f(OBSERVER_PERIOD, 'nonneg', 'sim s between ground_truth/* messages (20 Hz: '
+                                                               "the state publisher's /tf rate); 0 = with every "
+                                                               'state')
+    pose_period: float = _f(OBSERVER_PERIOD, 'nonneg', 'sim s between end_effector/pose messages (the trajectory '
+                                                       "node's start point); 0 = with every state")
+    clock_period: float = _f(OBSERVER_PERIOD, 'nonneg', 'sim s between /clock messages (sim time of the trajectory '
+                                                        "node, the controller's stamp checks); 0 = with every "
+                                                        'state (keep it well below the controller '
+                                                        'stamp_tolerance, 1 s, and the trajectory horizon)')
     diagnostics_period: float = _f(1.0, 'pos', 'wall s between /diagnostics messages')
     # 500 = 2.5 s at 200 Hz: a recorder starved of CPU for a moment (another node starting on a 2-core machine)
     # must not lose states; a reliable keep-last writer overwrites what a slow reader has not yet taken.
@@ -223,7 +229,8 @@ TOPICS = ('/clock [rosgraph_msgs/Clock] (out)', 'joint_states [sensor_msgs/Joint
 class SimulatorNode(Node):
     """The simulator; see the module docstring."""
 
-    def __init__(self, **node_kwargs):
+    def __init__(self, start: bool = True, **node_kwargs):
+        """``start`` False: the first state waits for start() (the composed loop connects its hand-off first)."""
         super().__init__(NODE_NAME, **node_kwargs)
         self.finished = False
         self.exit_code = 0
@@ -272,7 +279,8 @@ class SimulatorNode(Node):
         self.timed_out = {'thrusters': False, 'joint_torques': False}
         self._warned_at = {}
         self.latency = LatencyMeter()  # state published -> both commands of its stamp received (/diagnostics)
-        self.next_due = {'clock': 0.0, 'pose': 0.0, 'truth': 0.0, 'markers': 0.0}  # sim s (_due)
+        # the observer topic groups' rate dividers (their periods: _configure_timers)
+        self.dividers = {k: RateDivider() for k in ('clock', 'pose', 'truth', 'markers')}
         self.wall_end = None  # wall time the duration was reached
         self._observers_due = False  # the current state's observer topics are still to be published
         self._resending = False      # a lockstep re-send: every topic goes out (_due)
@@ -293,9 +301,14 @@ class SimulatorNode(Node):
         self.gate = ReaderGate(self, [self.pub_clock, self.pub_js, self.pub_odom, self.pub_ee, self.pub_gt_odom,
                                       self.pub_gt_js, self.pub_gt_ee, self.pub_gt_thr, self.pub_markers],
                                cfg.node.wait_for_subscribers)
+        if start:
+            self.start()
+
+    def start(self):
+        """The first state: now, or once the readers are matched (and the timers' work with it)."""
         if self.gate.open:
             self._publish_state()
-        else:  # the first state (and the timers' work) once the readers are matched
+        else:
             self._gate_timer = self.create_timer(0.02, self._check_gate)
 
     def _check_gate(self):
@@ -315,6 +328,9 @@ class SimulatorNode(Node):
         sch = self.schedule
         sch.lockstep, sch.resend_after = node.mode == 'lockstep', node.lockstep_timeout
         sch.command_timeout_ns = cv.time_to_ns(node.command_timeout)
+        for key, period in (('clock', node.clock_period), ('pose', node.pose_period),
+                            ('truth', node.ground_truth_period), ('markers', node.markers_period)):
+            self.dividers[key].set_period(period)
         self._publish_observers()  # a mode change leaves no state without them
         for attr in ('_timer_free', '_timer_watchdog'):
             timer = getattr(self, attr)
@@ -340,7 +356,12 @@ class SimulatorNode(Node):
         stamp (its zero output after a state timeout) could replace it. A backlog costs little here (free run only
         keeps the latest; nothing is integrated per command). Raw: the bytes are read by auvms_sim.wire.cdr (a few µs;
         an rclpy message object costs tens), then checked by the same conversions as a message object."""
-        sub = self.create_subscription
+        self.command_inputs = {}  # resolved topic -> (callback, subscription): the composed loop's hand-off
+
+        def sub(msg_type, topic, callback, qos, raw):
+            s = self.create_subscription(msg_type, topic, callback, qos, raw=raw)
+            self.command_inputs[s.topic_name] = (callback, s)
+            return s
         n_thr = len(iface.thruster_names)
         kind = iface.thruster_command_type
         self.cmd_topics = {'thrusters': topics.THRUSTER_TOPIC, 'joint_torques': topics.JOINT_TOPIC}
@@ -549,27 +570,21 @@ class SimulatorNode(Node):
         if not self._observers_due:
             return
         self._observers_due = False
-        t = self.plant.t
-        if self._due('clock', self.cfg.node.clock_period, t):
-            self.pub_clock.publish(cdr.clock_cdr(self.stamp))
-        node = self.cfg.node
-        if self._due('pose', node.pose_period, t) and self.pub_ee.get_subscription_count():
-            self.pub_ee.publish(self.plant.end_effector(self.stamp, measured=True))
-        if self._due('truth', node.ground_truth_period, t):
+        node, ns = self.cfg.node, self.stamp
+        if self._due('clock', ns):
+            self.pub_clock.publish(cdr.clock_cdr(ns))
+        if self._due('pose', ns) and self.pub_ee.get_subscription_count():
+            self.pub_ee.publish(self.plant.end_effector(ns, measured=True))
+        if self._due('truth', ns):
             self._publish_truth()
-        if self.plant.markers and node.markers_period > 0 and self._due('markers', node.markers_period, t):
+        if self.plant.markers and node.markers_period > 0 and self._due('markers', ns):
             if self.pub_markers.get_subscription_count():
                 self.pub_markers.publish(self.plant.markers_msg(self.iface.world_frame))
 
-    def _due(self, key: str, period: float, t: float) -> bool:
-        """Whether the topic group ``key``, sent every ``period`` sim s (0: every state), is due at ``t``; the final
-        state of a run, and a lockstep re-send, always go out on every topic."""
-        if self._resending:
-            return True  # (off the schedule: the grid stays where it is)
-        if period <= 0 or self.finished or t >= self.next_due[key] - 1e-9:
-            self.next_due[key] = t + period
-            return True
-        return False
+    def _due(self, key: str, stamp: int) -> bool:
+        """Whether the topic group ``key`` (its period: a parameter) is due at ``stamp`` (ns); the final state of a
+        run, and a lockstep re-send, go out on every topic (off the grid: it stays where it is)."""
+        return self.dividers[key].due(stamp, force=self._resending or self.finished)
 
     def _publish_truth(self):
         ns, view = self.stamp, self.plant
