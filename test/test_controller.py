@@ -8,7 +8,7 @@ import pytest
 from auvms_sim.model.actuators import thruster_matrix
 from auvms_sim.common.params import ParamError, from_dict, load_yaml, plant_params, resolve_config
 from auvms_sim.plant.plant import Plant
-from auvms_control.law.allocation import ThrusterAllocation
+from auvms_control.law.general.allocation import WrenchAllocation
 from auvms_control.law.controller import (ControllerParams, TaskSpaceController, controller_params, gain_matrix)
 from auvms_control.tools.evaluate import lumped_disturbance, run_closed_loop, tracking_metrics, truth_model
 from auvms_control.law.general.task import TaskModel
@@ -135,7 +135,7 @@ def test_dynamically_consistent_inverse():
 def test_allocation_reproduces_a_feasible_wrench_with_least_thrust():
     pp = plant_params()
     B = thruster_matrix(pp.thrusters)
-    alloc = ThrusterAllocation(B, pp.thrusters.max_force)
+    alloc = WrenchAllocation(B, -pp.thrusters.max_force, pp.thrusters.max_force)  # the planar 3 x 4 B
     for w in ([10.0, 0.0, 0.0], [0.0, -20.0, 0.0], [0.0, 0.0, 3.0], [15.0, -12.0, 2.5]):
         f, sat = alloc.allocate(w)
         assert not sat
@@ -150,7 +150,7 @@ def test_allocation_reproduces_a_feasible_wrench_with_least_thrust():
 def test_allocation_saturates_and_redistributes():
     pp = plant_params()
     B = thruster_matrix(pp.thrusters)
-    alloc = ThrusterAllocation(B, 60.0)
+    alloc = WrenchAllocation(B, -60.0, 60.0)
     # 100 N surge with a yaw moment: the pseudo-inverse asks > 60 N of T2; the rest must come from the others.
     f, sat = alloc.allocate([100.0, 0.0, 30.0])
     assert sat and np.abs(f).max() <= 60.0 + 1e-12

@@ -250,13 +250,12 @@ def test_allocation_asymmetric_limits_and_exact_when_achievable():
     assert f0.min() < -40.0 and np.sum(f0 < -40.0) == 1
     f, sat = alloc.allocate(w)
     assert sat and f.min() >= -40.0 - 1e-12 and np.abs(m.B @ f - w).max() < 1e-9
-    # planar (zero rows): the 3 x 4 planar allocation's numbers
-    from auvms_control.law.allocation import ThrusterAllocation
+    # planar (the 6 x 4 B of the planar description, zero rows for z, roll, pitch): the 3 x 4 planar B's numbers
     from auvms_sim.model.actuators import thruster_matrix
     pp = plant_params()
     pm = D.RobotModel(description_from_planar_params(pp.model, URDF, pp.thrusters, pp.motors))
     g = WrenchAllocation(pm.B, pm.thrust_min, pm.thrust_max)
-    p = ThrusterAllocation(thruster_matrix(pp.thrusters), pp.thrusters.max_force)
+    p = WrenchAllocation(thruster_matrix(pp.thrusters), -pp.thrusters.max_force, pp.thrusters.max_force)
     for _ in range(50):
         w3 = rng.normal(0.0, [60, 60, 20])
         f1, s1 = p.allocate(w3)

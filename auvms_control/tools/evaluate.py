@@ -82,6 +82,16 @@ def task_space_disturbance(terms: dict, mu_ddot, tau_cmd) -> np.ndarray:
     return terms['M_mu'] @ mu_ddot + terms['N_mu'] - terms['J_bar'].T @ tau_cmd
 
 
+def law_disturbance(law, q, v, vdot, thrust_cmd, torque_cmd) -> np.ndarray:
+    """tau_dis of the general law ``law`` (its own task model, scaled) at the true state q, v with the true
+    acceleration vdot (of the actual actuator forces) and the commanded thrusts and joint torques: the one place
+    that maps the command to the generalized force for ``task_space_disturbance`` (evaluate, general_loop,
+    report)."""
+    tm = law.task.evaluate(q, v, with_mdot=False)
+    tau_cmd = generalized_force(tm['Jv'], law.allocation.B @ thrust_cmd, torque_cmd, law.model.joint_v, law.nv)
+    return task_space_disturbance(tm, tm['J'] @ vdot + tm['jdqd'], tau_cmd)
+
+
 def truth_model(pp, backend: str | None = None) -> TaskModel:
     """The true planar robot's terms (M, n with friction and current; ``mass_bias``), for tau_dis: the general
     task model of config/auvms_planar.urdf with the plant's own parameters ``pp`` (PlantParams), unscaled."""
@@ -104,10 +114,7 @@ def lumped_disturbance(ctrl: TaskSpaceController, plant: Plant, truth: TaskModel
     tau_actual = plant.model.generalized_input(s.q, plant.B @ s.thrust, s.joint_torque)
     M_true, n_true = truth.mass_bias(s.q, s.qd)
     qdd = np.linalg.solve(M_true, tau_actual + plant.model.generalized_disturbance(s.q) - n_true)
-    tm = ctrl.task.evaluate(s.q, s.qd, with_mdot=False)
-    law = ctrl.law
-    tau_cmd = generalized_force(tm['Jv'], law.allocation.B @ thrust_cmd, torque_cmd, law.model.joint_v, law.nv)
-    return task_space_disturbance(tm, tm['J'] @ qdd + tm['jdqd'], tau_cmd)
+    return law_disturbance(ctrl.law, s.q, s.qd, qdd, thrust_cmd, torque_cmd)
 
 
 def _scenario(scenario):

@@ -63,7 +63,7 @@ def run_closed_loop(scenario, variant: str | None = None, duration: float | None
                     backend: str | None = None, disturbance_reference: bool = True) -> dict:
     """Plant + general law + trajectory; returns the series and their ``metrics`` (module docstring).
     scenario: a path or a mapping from ``load_scenario``."""
-    from auvms_control.tools.evaluate import tracking_metrics
+    from auvms_control.tools.evaluate import law_disturbance, tracking_metrics
     from auvms_control.trajectory.planner import Trajectory, trajectory_params
 
     scn = load_scenario(scenario) if isinstance(scenario, str) else scenario
@@ -99,7 +99,6 @@ def run_closed_loop(scenario, variant: str | None = None, duration: float | None
         mu_d[:, 2] = mu0[2]
 
     law.reset(meas_q, seed)
-    ttask = law.task                        # the controller's model: for tau_dis (noise-free, true state)
     est = lp.has_estimator and disturbance_reference
     nth, nj = truth.B.shape[1], len(truth.joint_v)
     S = {k: np.zeros((n, w)) for k, w in (('mu', m), ('error', m), ('error_measured', m), ('thrusters', nth),
@@ -121,10 +120,7 @@ def run_closed_loop(scenario, variant: str | None = None, duration: float | None
         S['q'][k], S['saturated'][k] = q, out.saturated
         if est:
             Kn.forward_dynamics(q, v, plant.thrust, plant.joint_torque, plant.kernel.K, plant.kernel.added, vdot)
-            tm = ttask.evaluate(q, v, with_mdot=False)
-            tau_cmd = tm['Jv'].T @ (law.allocation.B @ out.thrusters)
-            tau_cmd[truth.joint_v] += out.joint_torques
-            S['tau_dis'][k] = tm['M_mu'] @ (tm['J'] @ vdot + tm['jdqd']) + tm['N_mu'] - tm['J_bar'].T @ tau_cmd
+            S['tau_dis'][k] = law_disturbance(law, q, v, vdot, out.thrusters, out.joint_torques)
         if k + 1 < n:
             meas_q, meas_v = plant.advance(out.thrusters, out.joint_torques, sub)
     wall = time.perf_counter() - wall

@@ -1,7 +1,9 @@
 """Thruster allocation for a 6-DOF body wrench: w = B f, B (6 x N), each thruster within [lo_i, hi_i].
 
-The planar ``auvms_control.law.allocation.ThrusterAllocation`` generalized to a 6-D wrench and asymmetric limits
-(T200: +50 N forward, -40 N reverse):
+Any number of wrench rows (6 on a free flyer; the planar robot's 3 x 4 B works as well) and asymmetric limits
+(T200: +50 N forward, -40 N reverse). The unconstrained solution, f = W^-1 B^T (B W^-1 B^T)^-1 w, is the minimum
+of sum w_i f_i^2 with B f = w; saturation is handled by redistribution, so that the estimator sees the force that
+was applied (B f is what the law feeds back):
 
 * unconstrained: the weighted pseudo-inverse, f = W^-1/2 (B W^-1/2)^+ w (minimum sum w_i f_i^2 with B f = w;
   least squares where B does not reach, e.g. the zero rows of a planar B);
@@ -10,7 +12,7 @@ The planar ``auvms_control.law.allocation.ThrusterAllocation`` generalized to a 
   exceeds or nothing is free; a final clip. So a wrench that the free thrusters can still make after pinning
   is reproduced exactly, and an unreachable one gets a saturated best effort.
 
-With symmetric limits this is the planar algorithm step for step (the cross-check relies on it). Returns the
+The compiled law (``compiled.py``) runs the same algorithm over the same cached pseudo-inverses. Returns the
 forces and whether anything saturated; non-finite requests give zeros (saturated). Pseudo-inverses come from an
 SVD (rank-deficient subsets are fine) and are cached per free subset.
 """

@@ -124,7 +124,7 @@ class UrdfRobot:
         ``evaluate.task_space_disturbance``."""
         from auvms_sim.model import kernel as Kn
 
-        from auvms_control.tools.evaluate import task_space_disturbance
+        from auvms_control.tools.evaluate import law_disturbance
         law = self.law()
         kp = Kn.KernelPlant(self.model)  # its packed model, as general_loop's plant.kernel
         K, added = kp.K, kp.added
@@ -139,8 +139,5 @@ class UrdfRobot:
                 continue
             Kn.forward_dynamics(np.ascontiguousarray(q[i]), np.ascontiguousarray(v[i]),
                                 np.ascontiguousarray(f_app[i]), np.ascontiguousarray(tj_app[i]), K, added, vdot)
-            tm = law.task.evaluate(q[i], v[i], with_mdot=False)
-            tau_cmd = tm['Jv'].T @ (law.allocation.B @ f_cmd[i])
-            tau_cmd[self.iv] += tj_cmd[i]
-            out[i] = task_space_disturbance(tm, tm['J'] @ vdot + tm['jdqd'], tau_cmd)
+            out[i] = law_disturbance(law, q[i], v[i], vdot, f_cmd[i], tj_cmd[i])
         return out
