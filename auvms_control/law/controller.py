@@ -78,20 +78,15 @@ from auvms_sim.common.params import (DEFAULT_CONTROL_RATE, ParamError, PlantPara
                                      from_dict, load_yaml, register)
 
 from auvms_control.law.estimator import FORMS
-from auvms_control.law.general.law import planar_law
+from auvms_control.law.general.law import (  # noqa: F401 - the variants are the general law's, re-exported
+    ESTIMATOR_VARIANTS, GAIN_KEYS, NULLSPACE_VARIANTS, PAPER_VARIANTS, PID_VARIANTS, VARIANTS, VariantFlags, planar_law)
 
-PAPER_VARIANTS = ('pid', 'paper_no_estimator', 'paper', 'paper_nullspace')  # the paper's four (auvms evaluate)
-VARIANTS = PAPER_VARIANTS + ('pid_nullspace', 'smc')                        # + the benchmark's baselines
-ESTIMATOR_VARIANTS = ('paper', 'paper_nullspace')
-PID_VARIANTS = ('pid', 'pid_nullspace')
-NULLSPACE_VARIANTS = ('paper_nullspace', 'pid_nullspace', 'smc')  # the null-space term whatever ``nullspace`` says
-GAIN_KEYS = ('gamma', 'kc', 'ko', 'pid_kp', 'pid_ki', 'pid_kd', 'smc_lambda', 'smc_k')
 PLANAR_URDF = 'auvms_planar.urdf'  # in config/: the planar robot's geometry for the general model
 
 
 @register
 @dataclass
-class ControllerParams:
+class ControllerParams(VariantFlags):
     """Section ``controller:`` of the scenario file. 2x2 gains: [a, b] = diag(a, b), or [a, b, c, d] row-major."""
     variant: str = _s('paper_nullspace', VARIANTS, 'control law, see the module docstring')
     rate: float = _f(DEFAULT_CONTROL_RATE, 'pos', 'Hz, control rate (the output is held in between)')
@@ -125,14 +120,6 @@ class ControllerParams:
 
     def gain(self, key: str) -> np.ndarray:
         return gain_matrix(getattr(self, key), key)
-
-    @property
-    def has_estimator(self) -> bool:
-        return self.variant in ESTIMATOR_VARIANTS
-
-    @property
-    def uses_nullspace(self) -> bool:
-        return self.nullspace or self.variant in NULLSPACE_VARIANTS
 
 
 def gain_matrix(values, key: str = 'gain') -> np.ndarray:

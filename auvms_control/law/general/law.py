@@ -66,8 +66,22 @@ def law_kind(variant: str) -> int:
     return C.KIND_PID if variant in PID_VARIANTS else C.KIND_SMC if variant == 'smc' else C.KIND_MODEL
 
 
+class VariantFlags:
+    """What a variant switches on; shared by the parameters of the general law and of its planar front end."""
+    variant: str
+    nullspace: bool
+
+    @property
+    def has_estimator(self) -> bool:
+        return self.variant in ESTIMATOR_VARIANTS
+
+    @property
+    def uses_nullspace(self) -> bool:
+        return self.nullspace or self.variant in NULLSPACE_VARIANTS
+
+
 @dataclass
-class LawParams:
+class LawParams(VariantFlags):
     """The law's settings (section ``controller:`` of a general scenario). Task gains: a number, m numbers
     (diagonal) or m*m (row-major), symmetric positive definite. Null-space gains: nv numbers, or a mapping
     {position, attitude, joints} (free flyer; planar: position = x, y, attitude = psi) of numbers."""
@@ -97,14 +111,6 @@ class LawParams:
     nullspace_integral_limit: float = 0.2
     allocation_weights: object = None
     max_gap: float = 0.1
-
-    @property
-    def has_estimator(self) -> bool:
-        return self.variant in ESTIMATOR_VARIANTS
-
-    @property
-    def uses_nullspace(self) -> bool:
-        return self.nullspace or self.variant in NULLSPACE_VARIANTS
 
 
 # The controller section of the issue-12 scenario (config/scenarios/bluerov2_circle.yaml holds the same numbers):
