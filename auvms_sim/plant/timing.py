@@ -38,24 +38,22 @@ from auvms_sim.model.description import description_from_planar_params, load_des
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 
-def kernel_at(rev: str):
-    """The module auvms_sim/model/kernel.py of git revision ``rev``, imported from a copy in the temp dir.
-
-    The copy's namedtuple class is renamed (``KernelBefore``): with two classes both named ``Kernel`` in one
-    process, numba's dispatch of whichever module comes second takes ~0.3 ms per call (it looks the argument type
-    up by name), which would inflate that kernel's times 4x."""
+def module_at(rev: str, relpath: str, edit=None):
+    """(module, sha): the file ``relpath`` of git revision ``rev`` imported from a copy in the temp dir, beside
+    today's modules, after ``edit(source)``; ImportError if it does not import here."""
     sha = subprocess.run(['git', '-C', REPO, 'rev-parse', '--short=12', rev], check=True, capture_output=True,
                          text=True).stdout.strip()
-    src = subprocess.run(['git', '-C', REPO, 'show', f'{sha}:auvms_sim/model/kernel.py'], check=True,
+    src = subprocess.run(['git', '-C', REPO, 'show', f'{sha}:{relpath}'], check=True,
                          capture_output=True, text=True).stdout
-    src = src.replace("namedtuple('Kernel',", "namedtuple('KernelBefore',")
-    folder = os.path.join(tempfile.gettempdir(), f'auvms_kernel_{sha}')
+    src = edit(src) if edit else src
+    stem = os.path.splitext(os.path.basename(relpath))[0]
+    folder = os.path.join(tempfile.gettempdir(), f'auvms_{stem}_{sha}')
     os.makedirs(folder, exist_ok=True)
-    path = os.path.join(folder, f'kernel_{sha}.py')
+    path = os.path.join(folder, f'{stem}_{sha}.py')
     if not os.path.exists(path) or open(path).read() != src:
         with open(path, 'w') as f:
             f.write(src)
-    name = f'auvms_kernel_{sha}'
+    name = f'auvms_{stem}_{sha}'
     spec = importlib.util.spec_from_file_location(name, path)
     module = importlib.util.module_from_spec(spec)
     sys.modules[name] = module
@@ -63,29 +61,24 @@ def kernel_at(rev: str):
     return module, sha
 
 
+def kernel_at(rev: str):
+    """The module auvms_sim/model/kernel.py of git revision ``rev`` (``module_at``).
+
+    The copy's namedtuple class is renamed (``KernelBefore``): with two classes both named ``Kernel`` in one
+    process, numba's dispatch of whichever module comes second takes ~0.3 ms per call (it looks the argument type
+    up by name), which would inflate that kernel's times 4x."""
+    return module_at(rev, 'auvms_sim/model/kernel.py',
+                     lambda src: src.replace("namedtuple('Kernel',", "namedtuple('KernelBefore',"))
+
+
 def plant_at(rev: str):
-    """The class ``Plant`` of auvms_sim/plant/plant.py at git revision ``rev`` (imported from a copy in the temp
-    dir, beside today's modules), or None if it does not import here (e.g. a module it needs is gone)."""
-    sha = subprocess.run(['git', '-C', REPO, 'rev-parse', '--short=12', rev], check=True, capture_output=True,
-                         text=True).stdout.strip()
-    src = subprocess.run(['git', '-C', REPO, 'show', f'{sha}:auvms_sim/plant/plant.py'], check=True,
-                         capture_output=True, text=True).stdout
-    folder = os.path.join(tempfile.gettempdir(), f'auvms_plant_{sha}')
-    os.makedirs(folder, exist_ok=True)
-    path = os.path.join(folder, f'plant_{sha}.py')
-    if not os.path.exists(path) or open(path).read() != src:
-        with open(path, 'w') as f:
-            f.write(src)
-    name = f'auvms_plant_{sha}'
-    spec = importlib.util.spec_from_file_location(name, path)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[name] = module
+    """The class ``Plant`` of auvms_sim/plant/plant.py at git revision ``rev``, or None if it does not import here
+    (e.g. a module it needs is gone: fastdyn, before 2026-12-15)."""
     try:
-        spec.loader.exec_module(module)
+        return module_at(rev, 'auvms_sim/plant/plant.py')[0].Plant
     except ImportError as exc:
-        print(f'(Plant at {sha[:7]} not timed: {exc})')
+        print(f'(Plant at {rev} not timed: {exc})')
         return None
-    return module.Plant
 
 
 def robots():
