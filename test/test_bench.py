@@ -22,7 +22,7 @@ def _positive(x):
 def test_bench_reports_every_figure(tmp_path, ros_env):
     out = tmp_path / 'bench.json'
     argv = [sys.executable, '-m', 'auvms_control.tools.cli', 'bench', '--json', str(out), '--duration', '1',
-            '--lockstep-duration', '40', '--latency-duration', '3', '--pingpong-samples', '50',
+            '--lockstep-duration', '40', '--latency-duration', '5', '--pingpong-samples', '50',
             '--recorder-seconds', '0.3', '--recorder-max-rate', '1400', '--reference-duration', '0.1']
     proc = subprocess.run(argv, env=ros_env, capture_output=True, text=True, timeout=410)
     assert proc.returncode == 0, proc.stderr[-3000:]
@@ -39,7 +39,9 @@ def test_bench_reports_every_figure(tmp_path, ros_env):
 
     lat = res['latency_us']
     assert _positive(lat['median']) and _positive(lat['p99']) and lat['median'] <= lat['p99'] <= lat['max']
-    # 3 s at 200 Hz, start-up aside: ~500 on an idle machine; with half the CPU taken away 88 were measured (the
+    # 5 s at 200 Hz (5, not 3: the CPU per period needs two simulator statuses, 1 Hz, after the trajectory's start,
+    # which a loaded machine's 3 s composed run once did not have), start-up aside: ~500 samples on an idle
+    # machine in 3 s; with half the CPU taken away 88 were measured (the
     # loop misses periods); enough for the figures to exist, not a speed claim
     assert isinstance(lat['samples'], int) and lat['samples'] >= 20
 
@@ -60,6 +62,8 @@ def test_bench_reports_every_figure(tmp_path, ros_env):
         per = res['core_period_us'][robot]
         assert _positive(ratio) and _positive(per['compiled']) and _positive(per['reference'])
         assert ratio == pytest.approx(per['reference'] / per['compiled'])
+    assert res['core_6dof_over_planar_rtf'] == pytest.approx(res['core_period_us']['planar']['compiled']
+                                                              / res['core_period_us']['bluerov2_heavy_arm']['compiled'])
     # the planar compiled figure is core_rtf's own run: µs per control period at that factor
     assert res['core_period_us']['planar']['compiled'] == pytest.approx(1e6 / (200.0 * res['core_rtf']))
     for key in ('free_run_cpu_fraction', 'latency_p99_over_pingpong_p99'):

@@ -8,8 +8,9 @@
   (the desired motion sampled up front, as ``auvms evaluate`` does); with the cost of one plant step and of one
   controller update (µs). ``core_over_reference`` (one per robot, with ``core_period_us``: µs per control period of
   each): the compiled implementation over the Pinocchio + NumPy reference in this run: for the planar robot the
-  closed loop with ``simulation.backend`` fast (core_rtf's run) and reference; for the 6-DOF BlueROV2 + arm the
-  plant of auvms_sim.model (5 RKMK4 steps a period), kernel vs reference (auvms_sim.plant.timing).
+  closed loop with ``simulation.backend`` fast (core_rtf's run) and reference; for the 6-DOF BlueROV2 + arm its
+  closed loop (RobotPlant + GeneralLaw, the issue-12 scenario), compiled vs reference. ``core_6dof_over_planar_rtf``:
+  the 6-DOF closed loop's real-time factor over the planar one's (issue 12: at least 0.5).
 * ros_lockstep_rtf: simulator, controller, trajectory and recorder as processes (the launcher), lockstep at
   100 Hz control; sim time / wall time from the first advance to the end (start-up excluded), as the simulator
   reports it on /diagnostics. With ``lockstep_cpu_us_per_period``: the CPU time each node process used per

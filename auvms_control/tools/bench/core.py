@@ -1,5 +1,5 @@
 """core_rtf and core_over_reference: the closed loop without ROS (plant + controller), timed, on the compiled and
-the reference backends; the 6-DOF robot's plant period (auvms_sim.model kernel). No rclpy."""
+the reference backends, for the planar robot and the 6-DOF BlueROV2 + arm. No rclpy."""
 from __future__ import annotations
 
 import os
@@ -62,9 +62,43 @@ def bench_core(duration: float = 20.0, scenario: str | None = None) -> dict:
 
 PLANAR = 'planar'
 ROBOT_6DOF = 'bluerov2_heavy_arm'
+ROBOT_6DOF_SCENARIO = os.path.join('scenarios', 'bluerov2_circle.yaml')  # in config/
 
 
-def bench_core_reference(fast_period_us: float | None = None, duration: float = 0.5, substeps: int = 5,
+def _robot_closed_loop(periods: int, backend: str) -> float:
+    """µs per control period of the BlueROV2 + arm's closed loop without ROS: ``RobotPlant`` (5 RKMK4 steps at
+    1 kHz) + ``GeneralLaw`` at 200 Hz on the issue-12 scenario, both on ``backend``; the desired circle sampled up
+    front (as ``_closed_loop``); one untimed period first (compiles or loads the kernels)."""
+    from auvms_sim.common.params import config_dir
+    from auvms_sim.model import dynamics as D
+    from auvms_sim.plant.robot_plant import RobotPlant, initial_state, truth_description
+
+    from auvms_control.law.general.law import GeneralLaw, law_params
+    from auvms_control.tools.general_loop import load_scenario
+    scn = load_scenario(os.path.join(config_dir(), ROBOT_6DOF_SCENARIO))
+    desc, seed = truth_description(scn), int(scn['simulation'].get('seed', 1))
+    plant = RobotPlant(desc, float(scn['simulation'].get('dt', 0.001)), seed, backend)
+    q0, v0 = initial_state(plant.model, scn.get('initial') or {})
+    lp = law_params(dict(scn['controller']))
+    law = GeneralLaw(lp, desc, backend, q0=q0, seed=seed)
+    sub = max(1, round(1.0 / (lp.rate * plant.dt)))
+    mu0 = D.end_effector(plant.model, plant.model.createData(), q0)
+    traj = Trajectory(trajectory_params({'trajectory': scn['trajectory']}, require_all=False), mu0[:2])
+    p, v, a = traj.sample_many(np.arange(periods + 1) * sub * plant.dt)
+    mu_d, mud_d, mudd_d = (np.zeros((periods + 1, 3)) for _ in range(3))
+    mu_d[:, :2], mud_d[:, :2], mudd_d[:, :2], mu_d[:, 2] = p, v, a, mu0[2]
+    q, v = plant.reset(q0, v0)
+    law.reset(q, seed)
+    clock = time.perf_counter
+    for k in range(periods + 1):
+        if k == 1:
+            wall = clock()
+        out = law.update(k * sub * plant.dt, q, v, mu_d[k], mud_d[k], mudd_d[k])
+        q, v = plant.advance(out.thrusters, out.joint_torques, sub)
+    return (clock() - wall) / periods * 1e6
+
+
+def bench_core_reference(fast_period_us: float | None = None, duration: float = 0.5,
                          scenario: str | None = None) -> dict:
     """core_over_reference, one per robot: µs per control period of the compiled implementation and of the
     Pinocchio + NumPy reference, measured in this run, and reference / compiled.
@@ -72,23 +106,22 @@ def bench_core_reference(fast_period_us: float | None = None, duration: float = 
     * planar (the shipped scenario): the closed loop, plant (1 kHz) + controller, with ``simulation.backend`` fast
       (the compiled plant and auvms_control.law.general.compiled; ``fast_period_us``, from core_rtf's run when given) and reference
       (``duration`` sim s).
-    * bluerov2_heavy_arm (6-DOF vehicle + arm, config/bluerov2_heavy_arm.yaml): the plant of auvms_sim.model,
-      ``substeps`` RKMK4 steps per control period with the commands held, compiled kernel vs the reference
-      (auvms_sim.plant.timing; no controller exists for it yet)."""
+    * bluerov2_heavy_arm (6-DOF vehicle + arm, config/scenarios/bluerov2_circle.yaml): the closed loop as well,
+      ``RobotPlant`` + ``GeneralLaw`` (``_robot_closed_loop``), both compiled against both on the reference
+      (``duration`` sim s of it: ~50 ms a period).
+
+    ``core_6dof_over_planar_rtf``: the 6-DOF closed loop's real-time factor over the planar one's, both compiled
+    (issue 12: at least 0.5)."""
     out: dict = {}
     fast = fast_period_us if fast_period_us else _closed_loop(max(duration, 2.0), scenario, 'fast')['period_us']
     ref = _closed_loop(duration, scenario, 'reference')['period_us']
     periods = {PLANAR: {'compiled': fast, 'reference': ref, 'what': 'closed loop: plant 1 kHz + controller'}}
     try:
-        from auvms_sim.common.params import config_dir
-        from auvms_sim.model import dynamics as D
-        from auvms_sim.model import kernel as Kn
-        from auvms_sim.model.description import load_description
-        model = D.RobotModel(load_description(os.path.join(config_dir(), 'bluerov2_heavy_arm.yaml')))
-        k = Kn.time_control_period(model, 'fast', substeps)
-        r = Kn.time_control_period(model, 'reference', substeps, periods=5, repeats=1)
+        k = min(_robot_closed_loop(400, 'fast') for _ in range(3))   # best of three: a shared machine
+        r = _robot_closed_loop(max(2, int(duration * 200)), 'reference')
         periods[ROBOT_6DOF] = {'compiled': k, 'reference': r,
-                               'what': f'plant: {substeps} x RKMK4 at 1 kHz (auvms_sim.model kernel)'}
+                               'what': 'closed loop: plant 1 kHz (RKMK4) + controller'}
+        out['core_6dof_over_planar_rtf'] = fast / k
     except Exception as exc:  # noqa: BLE001 - the colleague's model is optional for the rest of the figures
         out['core_reference_6dof_error'] = f'{type(exc).__name__}: {exc}'
     out['core_period_us'] = periods

@@ -8,7 +8,8 @@ TARGETS = {'core_rtf': ('>=', 50.0), 'ros_lockstep_rtf': ('>=', 20.0), 'latency_
            'free_run_cpu_fraction': ('<=', 0.40),          # with every state in the bag, nothing dropped
            'lockstep_period_over_rtt': ('<=', 3.0),
            'latency_p99_over_pingpong_p99': ('<=', 4.0),
-           'core_over_reference': ('>=', 50.0)}
+           'core_over_reference': ('>=', 50.0),
+           'core_6dof_over_planar_rtf': ('>=', 0.5)}       # issue 12
 
 
 def _ratio(a, b):
@@ -88,6 +89,9 @@ def format_table(res: dict) -> str:
         row(f'core_over_reference {robot}', ratio, f'x: compiled {per.get("compiled", 0):.0f} µs, reference '
             f'{per.get("reference", 0):.0f} µs per control period ({per.get("what", "")})', key='core_over_reference',
             digits=0)
+    if 'core_6dof_over_planar_rtf' in res:
+        row('core_6dof_over_planar_rtf', res['core_6dof_over_planar_rtf'],
+            'x: the BlueROV2 + arm closed loop\'s real-time factor over the planar one\'s (compiled)', digits=2)
     if 'ros_lockstep_rtf' in res:
         row('ros_lockstep_rtf', res['ros_lockstep_rtf'], f'x real time (control {res["lockstep_rate_hz"]:g} Hz)')
         row('  lockstep_period_us', res.get('lockstep_period_us'), 'µs wall per control period', digits=0)
