@@ -30,6 +30,15 @@ ROBOT_FIGURES = {
 }
 
 
+
+def _xy_axes(ax):
+    """A path in the horizontal plane: equal scales, metres, legend, light grid."""
+    ax.set_aspect('equal', adjustable='datalim')
+    ax.set_xlabel('x [m]')
+    ax.set_ylabel('y [m]')
+    ax.legend(loc='best', fontsize=8)
+    ax.grid(True, lw=0.3)
+
 def _pyplot():
     import matplotlib
     matplotlib.use('Agg')
@@ -177,11 +186,7 @@ def write_planar_figures(series, metrics, out_dir, scenario=None) -> dict:
     for path, marker in ((q[ok, :2], 'o'), (base, 's')):
         if len(path):
             ax.plot(*path[0], marker, color='gray', ms=4)
-    ax.set_aspect('equal', adjustable='datalim')
-    ax.set_xlabel('x [m]')
-    ax.set_ylabel('y [m]')
-    ax.legend(loc='best', fontsize=8)
-    ax.grid(True, lw=0.3)
+    _xy_axes(ax)
     save(fig, 'fig8', f'Fig. 8: x-y paths ({qlabel})')
     return paths
 
@@ -226,11 +231,7 @@ def write_robot_figures(series, metrics, out_dir, scenario) -> dict:
         planned = _planned_path(series, None, robot)
         if planned is not None:
             ax.plot(planned[:, 0], planned[:, 1], ':', color='gray', lw=0.8, label='planned circle (scenario)')
-    ax.set_aspect('equal', adjustable='datalim')
-    ax.set_xlabel('x [m]')
-    ax.set_ylabel('y [m]')
-    ax.legend(loc='best', fontsize=8)
-    ax.grid(True, lw=0.3)
+    _xy_axes(ax)
     save(fig, 'path', f'{robot.name}: end-effector path in the horizontal plane')
 
     # The 3-D task error norm: true (ground truth) and measured (the controller's).
