@@ -143,9 +143,13 @@ def test_controller_zeroes_its_output_when_state_stops_and_resumes(spawn):
         states(0.6)
         resumed = [m for w, m in thr if stamp_of(m) > last]
         assert resumed and all(all_finite(m.effort) and np.abs(m.effort).max() > 0.5 for m in resumed)
-        # Every state answered, plus the one zero output; back to OK; resumed, not reset.
-        d = wait_diagnostics(probe, diag, 'controller', lambda d: int(d['answers']) == len(sent) + 1)
-        assert d['level'] == 0 and d['message'] == 'ok' and d['resets'] == '1' and d['state_timeouts'] == '1'
+        # Back to OK with states after the gap (a status from while they came: once they stop, a second timeout
+        # follows, as it should); every state it took answered, plus the one zero output; resumed, not reset.
+        # (Its count of states may fall short of those sent on a loaded machine: keep-last readers.)
+        n_gap = int(d['states'])
+        d = wait_diagnostics(probe, diag, 'controller', lambda d: d['level'] == 0 and int(d['states']) > n_gap)
+        assert d['message'] == 'ok' and d['resets'] == '1' and d['state_timeouts'] == '1', d
+        assert int(d['answers']) == int(d['states']) + 1 and int(d['states']) <= len(sent), (d, len(sent))
         assert 'state again' in ctrl.output()[1] and ctrl.running()
         assert 'Traceback' not in ctrl.output()[1]
     finally:
