@@ -473,3 +473,23 @@ def test_big_endian_messages_take_rclpy_deserialize():
         cdr.ArmReader().read(bytes(data))
     with pytest.raises(cv.MessageError):
         cdr.VehicleReader().read(bytes(data))
+
+
+@settings(max_examples=100, deadline=None)
+@given(stamps, st.lists(st.floats(-50, 50), min_size=5, max_size=5), st.floats(-3.2, 3.2),
+       st.lists(st.floats(0.01, 2.0), min_size=3, max_size=3), st.lists(st.floats(0.01, 0.2), min_size=2, max_size=2))
+def test_markers_equal_rclpy(ns, q, yaw, hull, radii):
+    """MarkersWriter: the MarkerArray of conversions.markers_msg (floats of the colours as float32 on the wire:
+    compared once both are read back)."""
+    from visualization_msgs.msg import MarkerArray
+    from auvms_sim.common.params import PlantParams
+    from auvms_sim.model.planar import AUVMSModel
+    q = np.array(q)
+    q[2] = yaw
+    frames = AUVMSModel(PlantParams().model).frame_positions(q)
+    ref = cv.markers_msg(0.0, q, frames, hull, radii, frame_id='map')
+    for m in ref.markers:
+        m.header.stamp = cv.ns_to_stamp(ns)
+    data = cdr.MarkersWriter('map').encode(ns, cv.marker_poses(q, frames, hull, radii))
+    assert len(data) == len(serialize_message(ref))
+    assert deserialize_message(data, MarkerArray) == deserialize_message(serialize_message(ref), MarkerArray)

@@ -53,7 +53,11 @@ class HandOff:
     """The composed loop's in-process hand-off (see the module docstring): ``connect`` taps the simulator's state
     publishers and the controller's command publishers, drops the matching subscriptions, and ``run`` (called by
     nodeutil.run_nodes between the executor's callbacks) delivers what was queued, in order. A round delivers only
-    what was queued before it, so the executor (timers, the watchdog, parameters) gets its turn every message."""
+    what was queued before it (a state, or the commands answering it); run_nodes runs ``rounds`` rounds between
+    two turns of the executor (timers, the watchdog, parameters, /clock and the trajectory), which cost ~100 µs of
+    wall time each even when idle: 8 rounds, 4 control periods (a few ms of wall time at most)."""
+
+    rounds = 8
 
     def __init__(self):
         import collections

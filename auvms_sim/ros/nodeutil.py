@@ -321,8 +321,8 @@ def run_nodes(make_nodes: Callable[[list], None], argv=None, usage: str = '', pr
     """run_node for several nodes in one process and one executor (the composed loop): ``make_nodes(nodes)``
     appends them (those made before a ParamError are cleaned up); the run ends when one is finished. The exit
     code is the first non-zero one in their order. ``work``: more to run between the executor's callbacks (the
-    composed loop's hand-off queue: ``work.pending()`` -> bool, ``work.run()``); while it is pending the executor is
-    only polled."""
+    composed loop's hand-off queue: ``work.pending()`` -> bool, ``work.run()`` one round, ``work.rounds`` rounds
+    between two turns of the executor, default 1); while it is pending the executor is only polled."""
     argv = list(sys.argv if argv is None else argv)
     if wants_help(argv):
         sys.stdout.write(usage)
@@ -363,9 +363,16 @@ def run_nodes(make_nodes: Callable[[list], None], argv=None, usage: str = '', pr
             while rclpy.ok() and not any(n.finished for n in nodes) and not stop:
                 executor.spin_once(timeout_sec=0.1)
         else:
+            # A turn of the executor costs ~35 µs of CPU and ~100 µs of wall time even with nothing to do
+            # (EventsExecutor.spin_once(0): a timed wait that the kernel's timer slack rounds up): ``work.rounds``
+            # rounds of work per turn (the composed loop: a few control periods), not one.
+            rounds = max(1, int(getattr(work, 'rounds', 1)))
             while rclpy.ok() and not any(n.finished for n in nodes) and not stop:
                 executor.spin_once(timeout_sec=0.0 if work.pending() else 0.1)
-                work.run()
+                for _ in range(rounds):
+                    work.run()
+                    if not work.pending() or any(n.finished for n in nodes):
+                        break
         linger(executor, nodes, stop)
         code = next((c for c in (int(getattr(n, 'exit_code', 0)) for n in nodes) if c), 0)
     except (KeyboardInterrupt, ExternalShutdownException):

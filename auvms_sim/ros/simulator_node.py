@@ -579,7 +579,7 @@ class SimulatorNode(Node):
             self._publish_truth()
         if self.plant.markers and node.markers_period > 0 and self._due('markers', ns):
             if self.pub_markers.get_subscription_count():
-                self.pub_markers.publish(self.plant.markers_msg(self.iface.world_frame))
+                self.pub_markers.publish(self.plant.markers_msg(ns))
 
     def _due(self, key: str, stamp: int) -> bool:
         """Whether the topic group ``key`` (its period: a parameter) is due at ``stamp`` (ns); the final state of a

@@ -27,7 +27,7 @@ from typing import Sequence
 
 import numpy as np
 
-from auvms_sim.wire.conversions import (BASE_LINK, JOINT_NAMES, NS, TRAJECTORY_JOINT, WORLD, MessageError, arm_from_fields,
+from auvms_sim.wire.conversions import (BASE_LINK, JOINT_NAMES, MARKER_KINDS, NS, TRAJECTORY_JOINT, WORLD, MessageError, arm_from_fields,
                           command_from_fields, float_array_command, float_command, joint_state_to_arm,
                           odometry_to_vehicle, parse_command, split_ns, vehicle_from_fields, wrench_from_fields)
 
@@ -194,6 +194,39 @@ class PlanarVectorWriter:
         if self.kind == 'wrench':
             v[5] = values[2]
         return self.t.encode(ns, v)
+
+
+class MarkersWriter:
+    """visualization_msgs/MarkerArray as conversions.markers_msg builds it (its four markers, MARKER_KINDS, at
+    conversions.marker_poses): a stamp, a pose and a scale per marker in a template, everything else constant.
+    (rclpy: ~270 µs to build the message objects, ~200 to publish them; this: ~25.)"""
+
+    def __init__(self, frame_id: str = WORLD):
+        t = Template().u32(len(MARKER_KINDS))
+        for mid, (kind, rgba) in enumerate(MARKER_KINDS):
+            t.header(frame_id).string('auvms').u32(mid).u32(kind).u32(0)  # id, type, action ADD
+            t.doubles(7 + 3)                                                # pose, scale
+            t._align(4)
+            t.buf += struct.pack('<4f', *rgba)                              # color
+            t.u32(0).u32(0)                                                 # lifetime
+            t.buf += b'\x00'                                                # frame_locked
+            t.u32(0).u32(0).string('')                                      # points, colors, texture_resource
+            t.u32(0).u32(0).string('').string('').u32(0)                    # texture: stamp, frame, format, data
+            t.u32(0).string('').string('')                                  # uv_coordinates, text, mesh_resource
+            t.string('').u32(0)                                             # mesh_file: filename, data
+            t.buf += b'\x00'                                                # mesh_use_embedded_materials
+        self.t = t
+        self._values = [np.zeros(10) for _ in MARKER_KINDS]
+
+    def encode(self, ns: int, poses) -> bytes:
+        """poses: conversions.marker_poses(...)."""
+        values = []
+        for v, (xy, o, scale) in zip(self._values, poses):
+            v[0], v[1] = xy[0], xy[1]
+            v[3], v[4], v[5], v[6] = o.x, o.y, o.z, o.w
+            v[7], v[8], v[9] = scale[0], scale[1], scale[2]
+            values += (ns, v)
+        return self.t.encode(*values)
 
 
 def clock_cdr(ns: int) -> bytes:
