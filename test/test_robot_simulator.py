@@ -90,7 +90,9 @@ def test_urdf_robot_closed_loop_over_ros(spawn):
         odom = probe.record(Odometry, 'ground_truth/odom', depth=5000)
         traj = probe.record(MultiDOFJointTrajectory, 'trajectory', depth=500, latched=True)
         node_proc(spawn, 'controller', overrides=robot)
-        sim = node_proc(spawn, 'simulator', overrides={**robot, 'duration': duration})
+        # ack_period: the lockstep simulator waits for its readers' acknowledgements (as in a recorded run), so the
+        # probe in this process, slower than the loop on a loaded machine, loses none of the truth it scores
+        sim = node_proc(spawn, 'simulator', overrides={**robot, 'duration': duration, 'ack_period': 400})
         node_proc(spawn, 'trajectory', overrides={'trajectory.radius': 0.3, 'trajectory.period': 30.0})
         done = probe.spin_until(lambda: ee and stamp_of(ee[-1][1]) >= int(duration * 1e9), 240.0)
         assert done, f'the run did not reach {duration} s:\n{sim.output()[1][-3000:]}'
