@@ -108,8 +108,9 @@ class SimulatorNodeParams:
     # Lockstep runs as fast as the machine allows: a recorder starved of CPU for qos_depth periods would find its
     # oldest states overwritten in the writers' keep-last histories (loaded run 8 of issue 11 lost one that way).
     ack_period: int = _i(0, 'nonneg', 'lockstep: every this many control periods wait until every reader has '
-                                      'acknowledged every state (keep it below qos_depth: then a lagging recorder '
-                                      'loses none; the launcher sets it when recording); 0 = never')
+                                      'acknowledged every state, and once after the last (keep it below qos_depth: '
+                                      'then a lagging recorder loses none; the launcher sets it when recording); '
+                                      '0 = never')
     robot: str = _s('', None, 'a URDF robot instead of the planar one of the plant sections: its scenario or robot '
                               'YAML (config/scenarios/bluerov2_circle.yaml, bluerov2_heavy_arm.yaml; relative to the '
                               'package config/ if not found); its environment, initial and simulation sections '
@@ -515,6 +516,10 @@ class SimulatorNode(Node):
             self.get_logger().info(f'duration {d:g} s reached after {self.counters["steps"]} control periods '
                                    f'({self._real_time_factor():.1f}x real time)')
             self._publish_diagnostics()  # the run's final figures, whatever the timer's phase
+            if node.mode == 'lockstep' and node.ack_period:
+                # the last states too: the process exits after a short linger, and what a slow reader has not
+                # received by then is lost with the writer
+                self._wait_for_readers()
 
     def _wait_for_readers(self):
         """Backpressure (ack_period): the states published so far reach every reader before more are made."""
