@@ -64,6 +64,21 @@ def pytest_configure(config):
         os.environ[TIME_SCALE_VAR] = f'{measure_time_scale():.2f}'
 
 
+_WARM = []  # the two compiling processes of _start_warm: (process, its stderr file)
+
+
+def _start_warm():
+    """Compile the law and the plants' kernels into numba's cache in two processes at once (test/_warm.py),
+    while the first unit tests run, for a session with node tests (_load_compiled_kernels waits for them): on a
+    fresh clone one process took ~95 s for both, two take ~50 s."""
+    import subprocess
+    import sys
+    for part in ('law', 'plant'):
+        err = tempfile.TemporaryFile()
+        _WARM.append((subprocess.Popen([sys.executable, os.path.join(os.path.dirname(__file__), '_warm.py'), part],
+                                       stdout=subprocess.DEVNULL, stderr=err), err))
+
+
 def pytest_report_header(config):
     return (f'{DOMAIN_ID_VAR}={config.stash[_DOMAIN_KEY]} '
             f'{DISCOVERY_RANGE_VAR}={os.environ[DISCOVERY_RANGE_VAR]} '
@@ -83,7 +98,15 @@ def pytest_collection_modifyitems(config, items):
             item.add_marker(pytest.mark.ros)
 
 
+def pytest_collection_finish(session):
+    if any(item.get_closest_marker('ros') for item in session.items):  # (after -m: not for a unit run)
+        _start_warm()
+
+
 def pytest_sessionfinish(session, exitstatus):
+    for proc, _ in _WARM:  # (a session that ran no node test)
+        proc.kill()
+        proc.wait()
     if session.testscollected == 0:
         # pytest already exits 5 here; say why in words, so a CI log cannot read as a pass.
         print('\nERROR: no test ran: none collected, or all deselected by -k/-m (pytest exits 5)')
@@ -93,7 +116,19 @@ def _load_compiled_kernels():
     """Compile (or load from numba's cache) every compiled kernel once, here, before the first test that starts
     nodes: in a fresh clone the node processes of that test would otherwise each compile the same kernels at once
     (30-45 s each on 2 cores, inside their start-up deadlines). A few periods of both robots' closed loops."""
+    import subprocess
     from auvms_control.tools import evaluate, general_loop
+    while _WARM:
+        proc, err = _WARM.pop()
+        try:
+            code = proc.wait(timeout=900)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            code = proc.wait()
+        if code != 0:  # (the closed loops below compile what it did not, or fail with the reason)
+            err.seek(0)
+            print(f'\ntest/_warm.py exited {code}: {err.read().decode(errors="replace")[-2000:]}')
+        err.close()
     evaluate.run_closed_loop(duration=0.02)
     general_loop.run_closed_loop(os.path.join(config_dir(), 'scenarios', 'bluerov2_circle.yaml'), duration=0.02)
 

@@ -17,7 +17,7 @@ import pytest
 
 from auvms_control.tools.rosenv import entry_point_argv, wait_for
 
-DURATION, SEED = 60.0, 3  # one lap of the circle: the whole demo, whose bag must replay exactly
+DURATION, SEED = 20.0, 3  # past the 10 s the metrics start at (a third of the circle: the test was 60 s, 90 s of the suite)
 
 
 def _demo(spawn, out, *args, name='demo'):

@@ -312,13 +312,19 @@ def _circle_run(spawn, tmp_path):
             mu_d = cover[-1].sample(t)[0]
             errors.append(math.hypot(mu_d[0] - ex, mu_d[1] - ey))
     errors = np.array(errors)
+    # where the end effector was when the circle started (the plant drifts under its disturbance before)
+    first = next((r for r in data['record'] if r[0] * 1e-9 >= t_start), data['record'][-1])
+    s0 = next(s for s in samplers if s.covers(first[0] * 1e-9))
+    p0 = s0.sample(first[0] * 1e-9)[0]
+    start_error = math.hypot(p0[0] - first[1], p0[1] - first[2])
     assert len(errors) > 800, f'{len(errors)} samples on the circle after 4 s (trajectory too late?)'
     rms, worst = float(np.sqrt(np.mean(errors ** 2))), float(errors.max())
     # The circle went somewhere: the end effector moved tens of cm (a controller that holds still fails here).
     moved = max(math.hypot(ex - data['record'][0][1], ey - data['record'][0][2]) for _, ex, ey in data['record'])
     print(f'\nforeign plant: commands {rate:.1f} Hz over 5 s (period median {np.median(period_ms):.2f} ms, '
           f'max {period_ms.max():.1f} ms, {on_time:.0%} within 1 ms of it); end-effector error after 4 s: RMS {rms * 1e3:.2f} mm, '
-          f'max {worst * 1e3:.2f} mm over {len(errors) / 100:.1f} s; moved {moved:.2f} m')
+          f'max {worst * 1e3:.2f} mm over {len(errors) / 100:.1f} s; moved {moved:.2f} m; '
+          f'{start_error * 1e3:.1f} mm from the circle at its start')
     # A timer is never faster than its rate; slower only when the process is starved of CPU (then rcl skips the
     # missed periods): the count may fall short on a loaded 2-core machine, the typical period may not.
     assert (1 - RATE_TOLERANCE) * RATE <= rate <= 1.02 * RATE, rate
