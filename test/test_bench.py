@@ -22,7 +22,7 @@ def _positive(x):
 def test_bench_reports_every_figure(tmp_path, ros_env):
     out = tmp_path / 'bench.json'
     argv = [sys.executable, '-m', 'auvms_control.tools.cli', 'bench', '--json', str(out), '--duration', '1',
-            '--lockstep-duration', '40', '--latency-duration', '5', '--pingpong-samples', '50',
+            '--lockstep-duration', '20', '--latency-duration', '5', '--pingpong-samples', '50',
             '--recorder-seconds', '0.3', '--recorder-max-rate', '1400', '--reference-duration', '0.1']
     proc = subprocess.run(argv, env=ros_env, capture_output=True, text=True, timeout=410)
     assert proc.returncode == 0, proc.stderr[-3000:]
@@ -30,7 +30,7 @@ def test_bench_reports_every_figure(tmp_path, ros_env):
 
     for key in ('core_rtf', 'plant_step_us', 'controller_step_us', 'ros_lockstep_rtf', 'lockstep_period_us',
                 'pingpong_rtt_us', 'pingpong_p99_us', 'lockstep_period_over_rtt', 'recorder_msgs_per_s',
-                'lockstep_round_trip_median_us', 'free_run_rtf', 'ros_lockstep_thin_rtf', 'thin_period_us'):
+                'lockstep_round_trip_median_us', 'free_run_rtf'):
         assert _positive(res.get(key)), (key, res.get(key))
     assert res['controller_rate_hz'] == 200.0 and res['lockstep_rate_hz'] == 100.0
     # the lockstep period is the wall time of one control period at the measured factor
@@ -45,8 +45,8 @@ def test_bench_reports_every_figure(tmp_path, ros_env):
     # loop misses periods); enough for the figures to exist, not a speed claim
     assert isinstance(lat['samples'], int) and lat['samples'] >= 20
 
-    assert res['thin_period_s'] == 0.1 and res['thin_period_us'] == pytest.approx(1e4 / res['ros_lockstep_thin_rtf'])
-    for key in ('lockstep_cpu_us_per_period', 'thin_cpu_us_per_period', 'free_run_cpu_us_per_period'):
+    assert 'ros_lockstep_thin_rtf' not in res  # (--thin-period 0, the default: the observers' own 20 Hz)
+    for key in ('lockstep_cpu_us_per_period', 'free_run_cpu_us_per_period'):
         cpu = res[key]
         assert set(cpu) == {'simulator', 'controller', 'trajectory', 'recorder', 'total'}, key
         # /proc counts CPU in 10 ms ticks: a node that did little over a short run can read 0, never less
@@ -102,7 +102,7 @@ def test_bench_reports_every_figure(tmp_path, ros_env):
     assert not [k for k in res if k.endswith('_error')]
 
     # the printed table has a row for each figure
-    for name in ('core_rtf', 'ros_lockstep_rtf', 'ros_lockstep_thin_rtf', 'pingpong_rtt_us', 'latency_us median',
+    for name in ('core_rtf', 'ros_lockstep_rtf', 'pingpong_rtt_us', 'latency_us median',
                  'latency_us p99', 'recorder_msgs_per_s', 'core_over_reference planar',
                  'core_over_reference bluerov2_heavy_arm', 'lockstep_period_over_rtt', 'latency_p99_over_pingpong_p99',
                  'free_run_cpu_fraction', 'composed_lockstep_rtf', 'composed latency_us p99',

@@ -215,7 +215,11 @@ def _start(spawn, tmp_path, duration, gap_at=-1.0, gap=0.0, controller=None):
     # 2-core machine) must not leave the controller without a desired path; its timing is not what is tested here.
     traj = spawn(node_argv('trajectory', str(CONFIG), NS, {
         'use_sim_time': False, 'trajectory.start_from_state': False, 'trajectory.start': _end_effector(Q0),
-        'trajectory.radius': 0.5, 'trajectory.period': 20.0, 'trajectory.horizon': 10.0}), name='trajectory')
+        'trajectory.radius': 0.5, 'trajectory.period': 20.0, 'trajectory.horizon': 10.0,
+        # the circle starts once the controller and the probe read the trajectory: a controller matched up to 3 s
+        # late (DDS discovery) commanded zeros meanwhile while this test scored the circle from its start (the
+        # intermittent 10-25 mm RMS of 2026-12-15)
+        'wait_for_subscribers': 2}), name='trajectory')
     return plant, ctrl, traj, out
 
 
@@ -256,14 +260,7 @@ def _spin_while(probe, plant, timeout):
 
 
 def test_controller_holds_a_foreign_plant_on_the_circle(spawn, tmp_path):
-    # Known intermittent: about one run in three (at e95b046 as at 2026-12-15's code, on an idle machine) tracks at
-    # 10-25 mm RMS with a 50-165 mm excursion instead of ~2 mm; cause not found yet (closing note of
-    # 2026-12-15). Until it is, a second run decides; both are printed, and a second bad run fails.
-    rms, worst = _circle_run(spawn, tmp_path / 'first')
-    if rms >= RMS_BOUND:
-        print(f'\nforeign plant: first run RMS {rms * 1e3:.1f} mm (max {worst * 1e3:.1f} mm): the intermittent '
-              f'excursion; running again')
-        rms, worst = _circle_run(spawn, tmp_path / 'second')
+    rms, worst = _circle_run(spawn, tmp_path)
     assert rms < RMS_BOUND, (rms, worst)
 
 
@@ -272,7 +269,7 @@ def _circle_run(spawn, tmp_path):
     from auvms_control.trajectory.planner import sampler_from_msg
     tmp_path.mkdir(parents=True, exist_ok=True)
 
-    duration = 18.0  # s of the plant after the controller's first command
+    duration = 20.0  # s of the plant after the controller's first command
     probe = Probe()
     try:
         torques, thrusts, trajectories, diag = _records(probe)

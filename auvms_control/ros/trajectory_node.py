@@ -12,7 +12,9 @@ velocity step (smooth_time 0) gets an extra point 1 ns before it, so no integer-
 
 Start: mu0 is the first usable pose on end_effector/pose (start_from_state; frame world, finite, in range, not
 stamped ahead of the clock: others are counted as bad poses) or the parameter `start`; t = 0 is
-`start_time`, else the stamp of that pose, else the first /clock message.
+`start_time`, else the stamp of that pose, else the first /clock message; on wall time (use_sim_time false) the
+moment the trajectory topic has `wait_for_subscribers` matched readers (0, the default: at once). Nothing is
+published before that many readers are matched, whatever the start.
 
 A change of the motion parameters (mode, and those of the active mode) switches to a new trajectory from the
 current desired point at the next grid point: the new one takes over the old desired velocity and acceleration
@@ -141,8 +143,10 @@ def _make_node():
             self.timer = self.create_timer(1.0 / self.p.publish_rate, self._tick)
             self.last_diag_ns = None
             self.params.watch()
-            if not self.get_parameter('use_sim_time').value and self.p.start_time < 0:
-                self.clock_ns = self.get_clock().now().nanoseconds  # no /clock to wait for
+            # Wall time, no start_time: the start is "now", taken once the trajectory's readers are matched
+            # (wait_for_subscribers), so that a controller whose side of the match completes late (a DDS discovery
+            # delay of up to 3 s was seen on this host) does not find the circle begun without it.
+            self._start_now = not self.get_parameter('use_sim_time').value and self.p.start_time < 0
             self._try_start()
             self.get_logger().info(f'ready: {self._waiting_for() or "started"}')
 
@@ -215,7 +219,9 @@ def _make_node():
             p = self.p
             if p.start_from_state and self.pose_mu0 is None:
                 return 'waiting for the first end_effector/pose'
-            if p.start_time < 0 and not p.start_from_state and self.clock_ns is None:
+            if self._start_now and not p.start_from_state and not self.gate.check():
+                return f'waiting for {self.gate.wanted} matched reader(s) of trajectory (wait_for_subscribers)'
+            if p.start_time < 0 and not p.start_from_state and self.clock_ns is None and not self._start_now:
                 return 'waiting for the first /clock'
             return None
 
@@ -228,6 +234,8 @@ def _make_node():
                 self.t_start_ns = int(round(p.start_time * NS))
             elif p.start_from_state:
                 self.t_start_ns = self.pose_mu0[1]
+            elif self._start_now:
+                self.t_start_ns = self.clock_ns = self.get_clock().now().nanoseconds
             else:
                 self.t_start_ns = self.clock_ns
             self.plan = Plan(self.t_start_ns, Trajectory(p, mu0))
@@ -265,6 +273,8 @@ def _make_node():
             self.published += 1
 
         def _tick(self):
+            if self.t_start_ns is None:
+                self._try_start()  # (a start held for its readers)
             self._publish()
             now = self._now_ns()
             if self.last_diag_ns is None or now - self.last_diag_ns >= NS or now < self.last_diag_ns:

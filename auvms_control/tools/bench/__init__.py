@@ -16,7 +16,7 @@
   reports it on /diagnostics. With ``lockstep_cpu_us_per_period``: the CPU time each node process used per
   control period (Linux /proc), which bounds the factor on a machine with few cores. Then the same with the
   topics only observers read (/clock, end_effector/pose, ground_truth/*, controller/*) every ``--thin-period``
-  sim s (``ros_lockstep_thin_rtf``): what every message's wake-up of its readers costs.
+  sim s (``ros_lockstep_thin_rtf``; no such run by default: the nodes' own defaults send them every 0.05 s).
 * pingpong_rtt_us: median rclpy round trip between two processes (std_msgs/Header, raw echo, the nodes'
   executor): the floor one lockstep period cannot beat (a period is one state -> command round trip), and
   ``lockstep_period_over_rtt``, the wall time per lockstep period divided by it.
@@ -94,9 +94,9 @@ def add_arguments(parser) -> None:
     parser.add_argument('--recorder-seconds', type=float, default=2.0, help='s of load at each rate')
     parser.add_argument('--recorder-max-rate', type=float, default=RECORDER_RATES[-1],
                         help='highest load rate tried, msgs/s')
-    parser.add_argument('--thin-period', type=float, default=0.1, metavar='S',
+    parser.add_argument('--thin-period', type=float, default=0.0, metavar='S',
                         help='a second lockstep run with /clock, end_effector/pose, ground_truth/* and controller/* '
-                             'every S sim s (default 0.1; 0 = no such run)')
+                             "every S sim s (default 0: no such run; the nodes' defaults send them every 0.05 s)")
     parser.add_argument('--realtime-priority', type=int, default=0, metavar='N',
                         help="a second free-run latency run with the simulator and controller SCHED_FIFO at priority "
                              "N (the launcher's --realtime-priority; 0 = no such run, the default)")
