@@ -218,3 +218,11 @@ def test_loop_hand_off_delivers_the_loop_messages_in_process():
     assert got == [('odom', b'o1'), ('js', b'j1')] and thr.sent == [b't1'] and hand.pending()
     hand.run()
     assert got[2:] == [('thr', b't1'), ('jt', b'q1')] and not hand.pending() and hand.delivered == 4
+
+
+def test_bench_refuses_a_json_path_it_cannot_write_before_running(tmp_path):
+    """A --json in a missing directory is one line and exit 2 at once, not a traceback after minutes of runs."""
+    proc = subprocess.run([sys.executable, '-m', 'auvms_control.tools.cli', 'bench', '--only', 'core_rtf', '--json',
+                           str(tmp_path / 'missing' / 'b.json')], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2 and 'no such directory' in proc.stderr and 'Traceback' not in proc.stderr, proc.stderr
+    assert 'core_rtf' not in proc.stdout  # (nothing ran)

@@ -55,7 +55,6 @@ The package's modules, one job each (``core`` and ``table`` import no rclpy):
 """
 from __future__ import annotations
 
-import json
 import os
 import shutil
 import sys
@@ -135,7 +134,11 @@ def _prefixed(figures: dict, prefix: str) -> dict:
 
 
 def run(args) -> int:
+    from auvms_control.tools.cli import UserError, write_json
     wanted = set(args.only or FIGURES)
+    if args.json and not os.path.isdir(os.path.dirname(os.path.abspath(args.json))):
+        # (before minutes of runs, not after them)
+        raise UserError(f'--json {args.json}: no such directory {os.path.dirname(os.path.abspath(args.json))}')
     res: dict = {'cpus': os.cpu_count(), 'load_average_1min': round(os.getloadavg()[0], 2)}
     # Variants of the transport and executor for every process of the run (this one included): the executor
     # (auvms_sim.ros.nodeutil.make_executor) and the Fast DDS profile (rosenv: the shipped one unless named).
@@ -225,9 +228,7 @@ def run(args) -> int:
             del res[k]
     print(format_table(res))
     if args.json:
-        with open(args.json, 'w', encoding='utf-8') as fh:
-            json.dump(res, fh, indent=2)
-            fh.write('\n')
+        write_json(args.json, res)
     errors = [k for k in res if k.endswith('_error')]
     for k in errors:
         print(f'bench: {k}: {res[k]}', file=sys.stderr)
