@@ -136,6 +136,18 @@ def _quintic_eval(c, tau, T):
     return p, dp / T, ddp / (T * T)
 
 
+def _quintic_at(c, tau: float, T: float):
+    """_quintic_eval at one instant, axis by axis on Python floats (c: the six coefficients' lists of the axes):
+    the same operations in the same order, so the same numbers to the bit, without numpy's cost per operation on
+    2-vectors (the controller samples once per control period: ~30 -> ~5 µs)."""
+    p, v, a = [], [], []
+    for c0, c1, c2, c3, c4, c5 in zip(*c):
+        p.append(c0 + tau * (c1 + tau * (c2 + tau * (c3 + tau * (c4 + tau * c5)))))
+        v.append((c1 + tau * (2.0 * c2 + tau * (3.0 * c3 + tau * (4.0 * c4 + tau * 5.0 * c5)))) / T)
+        a.append((2.0 * c2 + tau * (6.0 * c3 + tau * (12.0 * c4 + tau * 20.0 * c5))) / (T * T))
+    return np.array(p), np.array(v), np.array(a)
+
+
 def _vec2(x, what):
     a = np.array(x, dtype=float).reshape(-1)
     if a.shape != (2,) or not np.all(np.isfinite(a)):
@@ -386,6 +398,7 @@ class PointSampler:
         self._knots = t.tolist()
         if t.shape[0] > 1:
             self._T = np.diff(t)
+            self._T_list = self._T.tolist()
             # Finite points can still be too large for their quintics (damaged bytes: 1e308 m): refused here,
             # before any arithmetic warns or a sample comes out infinite.
             with np.errstate(over='ignore', invalid='ignore'):
@@ -422,8 +435,8 @@ class PointSampler:
             pos, vel, acc = self.sample_many([t])
             return pos[0], vel[0], acc[0]
         k = min(bisect.bisect_right(self._knots, t) - 1, len(self._knots) - 2)
-        T = self._T[k]
-        return _quintic_eval(self._coeffs[:, k], (t - self._knots[k]) / T, T)
+        T = self._T_list[k]
+        return _quintic_at(self._coeffs[:, k].tolist(), (t - self._knots[k]) / T, T)
 
 
 def from_points(times, pos, vel, acc) -> PointSampler:
