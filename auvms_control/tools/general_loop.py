@@ -31,6 +31,7 @@ import math
 import os
 import sys
 import time
+from typing import NamedTuple
 
 import numpy as np
 
@@ -59,11 +60,25 @@ def load_scenario(path: str) -> dict:
 
 # --- the loop --------------------------------------------------------------------------------------------------
 
-def run_closed_loop(scenario, variant: str | None = None, duration: float | None = None, seed: int | None = None,
-                    backend: str | None = None, disturbance_reference: bool = True) -> dict:
-    """Plant + general law + trajectory; returns the series and their ``metrics`` (module docstring).
-    scenario: a path or a mapping from ``load_scenario``."""
-    from auvms_control.tools.evaluate import law_disturbance, tracking_metrics
+class LoopSetup(NamedTuple):
+    """A closed loop ready to run (``setup``): the plant reset to the scenario's initial state, the law reset to
+    its measurement, the desired motion sampled at every control instant."""
+    plant: RobotPlant
+    law: GeneralLaw
+    seed: int
+    sub: int                # plant steps per control period
+    times: np.ndarray       # (n,) s, the control instants
+    mu_d: np.ndarray        # (n, m) desired task position, velocity, acceleration
+    mud_d: np.ndarray
+    mudd_d: np.ndarray
+    meas_q: np.ndarray      # the first measurement
+    meas_v: np.ndarray
+
+
+def setup(scenario, variant: str | None = None, duration: float | None = None, seed: int | None = None,
+          backend: str | None = None, plant_backend: str = 'fast') -> LoopSetup:
+    """The loop's set-up, the one place for it (run_closed_loop; auvms bench times the same loop). backend: the
+    law's (default ``simulation.backend``, else fast); plant_backend: the plant's."""
     from auvms_control.trajectory.planner import Trajectory, trajectory_params
 
     scn = load_scenario(scenario) if isinstance(scenario, str) else scenario
@@ -78,7 +93,7 @@ def run_closed_loop(scenario, variant: str | None = None, duration: float | None
     dt = float(sim.get('dt', 0.001))
 
     desc = truth_description(scn)
-    plant = RobotPlant(desc, dt, seed)
+    plant = RobotPlant(desc, dt, seed, plant_backend)
     truth = plant.model
     q0, v0 = initial_state(truth, scn.get('initial') or {})
     meas_q, meas_v = plant.reset(q0, v0)
@@ -97,8 +112,19 @@ def run_closed_loop(scenario, variant: str | None = None, duration: float | None
     mu_d[:, :2], mud_d[:, :2], mudd_d[:, :2] = p2, v2, a2
     if m == 3:
         mu_d[:, 2] = mu0[2]
-
     law.reset(meas_q, seed)
+    return LoopSetup(plant, law, seed, sub, times, mu_d, mud_d, mudd_d, meas_q, meas_v)
+
+
+def run_closed_loop(scenario, variant: str | None = None, duration: float | None = None, seed: int | None = None,
+                    backend: str | None = None, disturbance_reference: bool = True) -> dict:
+    """Plant + general law + trajectory; returns the series and their ``metrics`` (module docstring).
+    scenario: a path or a mapping from ``load_scenario``."""
+    from auvms_control.tools.evaluate import law_disturbance, tracking_metrics
+
+    plant, law, seed, sub, times, mu_d, mud_d, mudd_d, meas_q, meas_v = setup(scenario, variant, duration, seed,
+                                                                            backend)
+    truth, lp, m, n = plant.model, law.params, law.m, len(times)
     est = lp.has_estimator and disturbance_reference
     nth, nj = truth.B.shape[1], len(truth.joint_v)
     S = {k: np.zeros((n, w)) for k, w in (('mu', m), ('error', m), ('error_measured', m), ('thrusters', nth),

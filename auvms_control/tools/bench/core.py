@@ -67,33 +67,21 @@ ROBOT_6DOF_SCENARIO = os.path.join('scenarios', 'bluerov2_circle.yaml')  # in co
 
 def _robot_closed_loop(periods: int, backend: str) -> float:
     """µs per control period of the BlueROV2 + arm's closed loop without ROS: ``RobotPlant`` (5 RKMK4 steps at
-    1 kHz) + ``GeneralLaw`` at 200 Hz on the issue-12 scenario, both on ``backend``; the desired circle sampled up
-    front (as ``_closed_loop``); one untimed period first (compiles or loads the kernels)."""
+    1 kHz) + ``GeneralLaw`` at 200 Hz on the issue-12 scenario, both on ``backend``, set up as ``auvms_control.tools.
+    general_loop`` does (the desired circle sampled up front); one untimed period first (compiles or loads the
+    kernels)."""
     from auvms_sim.common.params import config_dir
-    from auvms_sim.model import dynamics as D
-    from auvms_sim.plant.robot_plant import RobotPlant, initial_state, truth_description
 
-    from auvms_control.law.general.law import GeneralLaw, law_params
-    from auvms_control.tools.general_loop import load_scenario
-    scn = load_scenario(os.path.join(config_dir(), ROBOT_6DOF_SCENARIO))
-    desc, seed = truth_description(scn), int(scn['simulation'].get('seed', 1))
-    plant = RobotPlant(desc, float(scn['simulation'].get('dt', 0.001)), seed, backend)
-    q0, v0 = initial_state(plant.model, scn.get('initial') or {})
-    lp = law_params(dict(scn['controller']))
-    law = GeneralLaw(lp, desc, backend, q0=q0, seed=seed)
-    sub = max(1, round(1.0 / (lp.rate * plant.dt)))
-    mu0 = D.end_effector(plant.model, plant.model.createData(), q0)
-    traj = Trajectory(trajectory_params({'trajectory': scn['trajectory']}, require_all=False), mu0[:2])
-    p, v, a = traj.sample_many(np.arange(periods + 1) * sub * plant.dt)
-    mu_d, mud_d, mudd_d = (np.zeros((periods + 1, 3)) for _ in range(3))
-    mu_d[:, :2], mud_d[:, :2], mudd_d[:, :2], mu_d[:, 2] = p, v, a, mu0[2]
-    q, v = plant.reset(q0, v0)
-    law.reset(q, seed)
+    from auvms_control.law.general.law import law_params
+    from auvms_control.tools import general_loop
+    scn = general_loop.load_scenario(os.path.join(config_dir(), ROBOT_6DOF_SCENARIO))
+    plant, law, _, sub, times, mu_d, mud_d, mudd_d, q, v = general_loop.setup(
+        scn, duration=periods / law_params(dict(scn['controller'])).rate, backend=backend, plant_backend=backend)
     clock = time.perf_counter
     for k in range(periods + 1):
         if k == 1:
             wall = clock()
-        out = law.update(k * sub * plant.dt, q, v, mu_d[k], mud_d[k], mudd_d[k])
+        out = law.update(times[k], q, v, mu_d[k], mud_d[k], mudd_d[k])
         q, v = plant.advance(out.thrusters, out.joint_torques, sub)
     return (clock() - wall) / periods * 1e6
 
