@@ -11,51 +11,48 @@ import sys
 import numpy as np
 
 
-def _scenarios():
-    from auvms_sim.common.params import config_dir, load_yaml, plant_params
-    from auvms_control.tools.general_loop import load_scenario
+def _planar():
+    from auvms_sim.common.params import load_yaml, plant_params
     data = load_yaml('auvms.yaml')
-    return data, plant_params(data), load_scenario(os.path.join(config_dir(), 'scenarios', 'bluerov2_circle.yaml'))
+    return data, plant_params(data)
+
+
+def _robot(**backends):
+    """The BlueROV2 + arm's closed loop as general_loop sets it up, a few periods long; ``backends``: the other
+    part on the reference backend (NumPy: nothing to compile)."""
+    from auvms_sim.common.params import config_dir
+    from auvms_control.tools import general_loop
+    return general_loop.setup(os.path.join(config_dir(), 'scenarios', 'bluerov2_circle.yaml'), duration=0.01,
+                              **backends)
 
 
 def law() -> None:
-    from auvms_sim.plant.robot_plant import initial_state, truth_description
     from auvms_control.law.controller import TaskSpaceController, controller_params
-    from auvms_control.law.general.law import GeneralLaw, law_params
-    data, pp, scn = _scenarios()
+    data, pp = _planar()
     ctrl = TaskSpaceController(controller_params(data), pp, 'fast')
     q = np.array(pp.initial.q, float)
     for k in range(3):
         ctrl.update(k * ctrl.period, q, np.zeros(5), np.zeros(2), np.zeros(2), np.zeros(2))
-    desc = truth_description(scn)
-    law = GeneralLaw(law_params(scn['controller']), desc, 'fast', seed=1)
-    from auvms_sim.model import dynamics as D
-    model = D.RobotModel(desc)
-    q0, v0 = initial_state(model, scn.get('initial') or {})
-    law.reset(q0, 1)
-    for k in range(3):
-        law.update(k * 0.005, q0, v0, np.zeros(3), np.zeros(3), np.zeros(3))
+    r = _robot(plant_backend='reference')
+    for k in range(len(r.times)):
+        r.law.update(r.times[k], r.meas_q, r.meas_v, r.mu_d[k], r.mud_d[k], r.mudd_d[k])
 
 
 def plant() -> None:
+    from auvms_sim.model import kernel as Kn
     from auvms_sim.plant.plant import Plant
-    from auvms_sim.plant.robot_plant import RobotPlant, initial_state, truth_description
-    from auvms_control.law.general.task import TaskModel, controller_model
+    from auvms_control.law.general.task import TaskModel
     from auvms_control.tools.evaluate import truth_model
-    data, pp, scn = _scenarios()
+    data, pp = _planar()
     p = Plant(pp)
     p.reset(seed=1)
     p.advance(np.zeros(4), np.zeros(2), 5)
-    q, v = np.array(pp.initial.q, float), np.zeros(5)
-    truth_model(pp).mass_bias(q, v)
-    desc = truth_description(scn)
-    rp = RobotPlant(desc, 0.001, 1)
-    q0, v0 = initial_state(rp.model, scn.get('initial') or {})
-    rp.reset(q0, v0)
-    rp.advance(np.zeros(rp.model.B.shape[1]), np.zeros(len(rp.model.joint_v)), 5)
-    from auvms_sim.model import kernel as Kn
+    r = _robot(backend='reference')
+    rp = r.plant
+    rp.advance(np.zeros(rp.model.B.shape[1]), np.zeros(len(rp.model.joint_v)), r.sub)
     Kn.forward_dynamics(rp.q, rp.v, rp.thrust, rp.joint_torque, rp.kernel.K, rp.kernel.added, np.empty(rp.model.nv))
-    for task, qq, vv in ((truth_model(pp), q, v), (TaskModel(controller_model(desc), 'fast'), q0, v0)):
+    q, v = np.array(pp.initial.q, float), np.zeros(5)
+    for task, qq, vv in ((truth_model(pp), q, v), (TaskModel(r.law.model, 'fast'), rp.q, rp.v)):
         task.evaluate(qq, vv, with_mdot=False)
         task.mass_bias(qq, vv)
 

@@ -235,7 +235,7 @@ def _make_node():
             elif p.start_from_state:
                 self.t_start_ns = self.pose_mu0[1]
             elif self._start_now:
-                self.t_start_ns = self.clock_ns = self.get_clock().now().nanoseconds
+                self.t_start_ns = self.get_clock().now().nanoseconds
             else:
                 self.t_start_ns = self.clock_ns
             self.plan = Plan(self.t_start_ns, Trajectory(p, mu0))
